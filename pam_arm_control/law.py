@@ -37,13 +37,19 @@ __all__ = [
 
 LAWS = ("csmc", "sta")
 
+#: Time constant [s] of the mean switching term handed to a new law (see
+#: ``SlidingModeController.switch``): long against the CSMC's one-step chattering, short
+#: against the reference (whose fastest sine has a period of 11 s).
+HANDOVER_FILTER = 0.05
+
 #: Labels of ``controller_state`` (std_msgs/Float64MultiArray), in order: the time of the
 #: state answered [s], e [rad], ė [rad/s], s [rad/s], u_eq and u_sw [rad/s²], ΔP [kPa], the
 #: STA integral z [rad/s²], the law in force (0 = csmc, 1 = sta), the reference q_d [rad],
-#: its age when used [s], and the count of input messages refused so far.
+#: its age when used [s], the count of input messages refused so far, and the mean switching
+#: term ū_sw [rad/s²] (an estimate of −Δf, handed to a new law at a switch).
 STATE_FIELDS = (
     "t", "e", "e_dot", "s", "u_eq", "u_sw", "delta_p", "sta_z", "law", "q_d",
-    "reference_age", "rejected",
+    "reference_age", "rejected", "u_sw_mean",
 )
 
 
@@ -109,6 +115,10 @@ class Csmc:
         """Nothing to reset: the relay has no state, so its first output is whatever it would
         have been had it run all along."""
 
+    def tune(self, config: "ControllerConfig") -> None:
+        """Take the gain from ``config`` (a running law keeps going with it)."""
+        self.gain = config.csmc_gain
+
     @property
     def integral(self):
         return 0.0
@@ -143,6 +153,12 @@ class SuperTwisting:
         self._sign = 0.0
         self.integral = u_sw + self.gain * abs(s) ** self.exponent * sign(s)
 
+    def tune(self, config: "ControllerConfig") -> None:
+        """Take the gains from ``config``; the integral z is kept, so a retune does not bump."""
+        self.gain = config.sta_gain
+        self.integral_gain = config.sta_integral_gain
+        self.exponent = config.sta_exponent
+
 
 def make_law(config: ControllerConfig):
     """The switching law that ``config.law`` names, with its gains."""
@@ -168,8 +184,9 @@ class SlidingModeController:
         self.model = model
         self.law = law
         self.surface_slope = finite("surface_slope", surface_slope, low=0.0, low_open=True)
-        self._u_sw = 0.0
+        self.u_sw_mean = 0.0
         self._s = 0.0
+        self._dt = self._mean_gain = 0.0
 
     @property
     def model(self):
@@ -198,19 +215,29 @@ class SlidingModeController:
         s = e_dot + lam * e
         u_eq = -self._f0(q, qdot) + qddot_d - lam * e_dot
         u_sw = self.law.switching(s, dt)
-        self._u_sw = u_sw
+        if dt != self._dt:  # the gain of the mean's low-pass, computed once per step size
+            self._dt, self._mean_gain = dt, min(dt / HANDOVER_FILTER, 1.0)
+        self.u_sw_mean += (u_sw - self.u_sw_mean) * self._mean_gain
         self._s = s
         return e, e_dot, s, u_eq, u_sw, (u_eq + u_sw) / self._b
 
     def switch(self, law) -> None:
-        """Put ``law`` in force from the next step, handed the last u_sw and s (bumpless)."""
-        law.reset(self._u_sw, self._s)
+        """Put ``law`` in force from the next step, bumplessly.
+
+        The new law is handed the mean switching term ū_sw (``u_sw`` low-passed over
+        ``HANDOVER_FILTER``) and the last s. In sliding mode ū_sw is the equivalent control
+        that cancels Δf (eq. 25-28): an STA integral started there takes over the mean ΔP
+        with no transient. Handing over the last u_sw instead would start it at the CSMC's
+        ±k extreme, keeping ΔP continuous for one step but pushing s off the surface for
+        seconds (50 times the tracking error, in the paper's sines scenario).
+        """
+        law.reset(self.u_sw_mean, self._s)
         self.law = law
 
     def reset(self) -> None:
         """Back to the state of a new controller."""
         self.law.reset()
-        self._u_sw = 0.0
+        self.u_sw_mean = 0.0
         self._s = 0.0
 
 

@@ -10,7 +10,7 @@ import bisect
 import math
 from dataclasses import dataclass
 
-from pam_arm_sim.schema import choice, finite, parameter, require
+from pam_arm_sim.schema import choice, finite, parameter, require, sequence
 
 __all__ = ["Sines", "Steps", "ReferenceConfig", "make_reference", "PROFILES"]
 
@@ -28,7 +28,7 @@ class Sines:
     def __post_init__(self) -> None:
         object.__setattr__(self, "offset", finite("sines.offset", self.offset))
         object.__setattr__(self, "amplitude", finite("sines.amplitude", self.amplitude))
-        freqs = tuple(self.frequencies)
+        freqs = sequence("sines.frequencies", self.frequencies)
         require(len(freqs) > 0, "sines.frequencies", list(freqs), "must not be empty")
         freqs = tuple(finite("sines.frequencies", f, low=0.0) for f in freqs)
         object.__setattr__(self, "frequencies", freqs)
@@ -55,8 +55,9 @@ class Steps:
     positions: tuple = (0.872665, 2.617994)
 
     def __post_init__(self) -> None:
-        times = tuple(finite("steps.times", t) for t in self.times)
-        positions = tuple(finite("steps.positions", p) for p in self.positions)
+        times = tuple(finite("steps.times", t) for t in sequence("steps.times", self.times))
+        positions = tuple(finite("steps.positions", p)
+                          for p in sequence("steps.positions", self.positions))
         require(len(times) > 0, "steps.times", list(times), "must not be empty")
         require(len(times) == len(positions), "steps.positions", list(positions),
                 f"must have as many entries as steps.times ({len(times)})")
@@ -88,8 +89,8 @@ class ReferenceConfig:
     def __post_init__(self) -> None:
         choice("profile", self.profile, PROFILES)
         # Both trajectories are checked, so a bad value is refused even while unused.
-        sines = Sines(self.sines_offset, self.sines_amplitude, tuple(self.sines_frequencies))
-        steps = Steps(tuple(self.steps_times), tuple(self.steps_positions))
+        sines = Sines(self.sines_offset, self.sines_amplitude, self.sines_frequencies)
+        steps = Steps(self.steps_times, self.steps_positions)
         for name, value in (("sines_offset", sines.offset), ("sines_amplitude", sines.amplitude),
                             ("sines_frequencies", sines.frequencies), ("steps_times", steps.times),
                             ("steps_positions", steps.positions)):

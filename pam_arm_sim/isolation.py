@@ -7,6 +7,7 @@ environment as ROS users set it (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RA
 
 from __future__ import annotations
 
+import atexit
 import fcntl
 import os
 import tempfile
@@ -18,6 +19,12 @@ __all__ = ["claim_domain", "isolated_environment"]
 # the Linux ephemeral range. 0 is the default every stranger uses, so it is left alone.
 _DOMAINS = range(1, 102)
 _held: list = []
+
+
+@atexit.register
+def _release() -> None:
+    for handle in _held:
+        handle.close()
 
 
 def claim_domain(first: int | None = None) -> int:

@@ -102,14 +102,13 @@ class Plant:
 
     def __init__(self, model: Model, q0: float = 1.0, qdot0: float = 0.0, dt: float = 0.001,
                  limit: float = 0.0, delay_steps: int = 0) -> None:
-        self.model = model
-        self._acceleration = model.acceleration
+        self.set_model(model)
         self.dt = finite("dt", dt, low=0.0, low_open=True)
         self.dt_ns = round(dt * 1e9)
         self.q = finite("initial_position", q0)
         self.qdot = finite("initial_velocity", qdot0)
         self.k = 0
-        self.limit = limit
+        self.limit = finite("delta_p_limit", limit, low=0.0)
         self.rejected = 0
         self.last_good = 0.0  #: the last ΔP that passed the hygiene [kPa]
         self.applied = 0.0  #: the ΔP acting during the last step [kPa]
@@ -121,6 +120,11 @@ class Plant:
         return cls(config.true_model(), config.initial_position, config.initial_velocity,
                    config.dt, config.delta_p_limit, config.delay_steps)
 
+    def set_model(self, model: Model) -> None:
+        """Replace the true plant between steps (e.g. a change of ``uncertainty``)."""
+        self.model = model
+        self._acceleration = model.acceleration
+
     @property
     def t_ns(self) -> int:
         return self.k * self.dt_ns
@@ -131,13 +135,20 @@ class Plant:
 
     def set_delay(self, steps: int) -> None:
         """Resize the delay line to ``steps`` commands in flight, keeping the newest."""
+        require(isinstance(steps, int) and steps >= 0, "command_delay", steps,
+                "must be a whole number of steps >= 0")
         kept = list(self._line)[-steps:] if steps else []
         self._line = deque([0.0] * (steps - len(kept)) + kept, maxlen=steps)
         self.delay_steps = steps
 
+    @staticmethod
+    def accepts(delta_p: float) -> bool:
+        """Whether ΔP [kPa] is a usable command: finite and within ±PLAUSIBLE_DELTA_P."""
+        return -PLAUSIBLE_DELTA_P <= delta_p <= PLAUSIBLE_DELTA_P  # False for NaN and ±inf too
+
     def step(self, delta_p: float) -> None:
         """Advance one step with the command ΔP [kPa] (see the class docstring)."""
-        if -PLAUSIBLE_DELTA_P <= delta_p <= PLAUSIBLE_DELTA_P:  # False for NaN and ±inf too
+        if self.accepts(delta_p):
             self.last_good = delta_p
         else:
             self.rejected += 1

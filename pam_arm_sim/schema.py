@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Any, Iterator
 
-__all__ = ["Spec", "parameter", "specs", "from_parameters", "to_parameters", "require", "finite", "choice"]
+__all__ = ["Spec", "parameter", "specs", "from_parameters", "to_parameters", "require", "finite",
+           "choice", "sequence"]
 
 
 @dataclass(frozen=True)
@@ -92,7 +94,7 @@ def require(ok: bool, name: str, value: Any, rule: str) -> None:
 def finite(name: str, value: Any, *, low: float | None = None, low_open: bool = False,
            high: float | None = None, high_open: bool = False) -> float:
     """``value`` as a float, checked finite and within the bounds; ValueError otherwise."""
-    is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    is_number = isinstance(value, numbers.Real) and not isinstance(value, bool)
     require(is_number, name, value, "must be a number")
     value = float(value)
     rule = "must be finite"
@@ -105,6 +107,13 @@ def finite(name: str, value: Any, *, low: float | None = None, low_open: bool = 
         ok = ok and (value < high if high_open else value <= high)
     require(ok, name, value, rule)
     return value
+
+
+def sequence(name: str, value: Any) -> tuple:
+    """``value`` as a tuple; a ValueError naming the parameter when it is not a list."""
+    require(isinstance(value, (list, tuple)) or type(value).__name__ in ("array", "ndarray"),
+            name, value, "must be a list")
+    return tuple(value)
 
 
 def choice(name: str, value: Any, choices: tuple[str, ...]) -> str:

@@ -131,13 +131,15 @@ def simulate(scenario: Scenario, steps: int | None = None,
     e_, ed_, s_, ueq_, usw_, dp_, ap_ = (out[k] for k in
                                          ("e", "e_dot", "s", "u_eq", "u_sw", "delta_p", "applied"))
     update = controller.update
+    step_dt = 0.0  # time since the previous control step, as the controller node sees it
     for k in range(n):
         if on_step is not None:
             on_step(k, controller, plant)
         t = seconds(k * dt_ns)
         q, qdot = plant.q, plant.qdot
         r, rd, rdd = reference(t)
-        e, ed, s, ueq, usw, dp = update(q, qdot, r, rd, rdd, dt)
+        e, ed, s, ueq, usw, dp = update(q, qdot, r, rd, rdd, step_dt)
+        step_dt = dt
         t_[k] = t
         q_[k] = q
         qdot_[k] = qdot
@@ -155,6 +157,8 @@ def simulate(scenario: Scenario, steps: int | None = None,
         ap_[k] = plant.applied
         if progress is not None and k % 1000 == 0:
             progress(k, n)
+    if progress is not None:
+        progress(n, n)
     arrays = {name: np.asarray(values) for name, values in out.items()}
     # τ at t_k with the ΔP acting then, as the plant node publishes it; on arrays after the
     # loop, since nothing in the loop needs it.
@@ -231,7 +235,7 @@ def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
     for k in range(n):
         t = seconds(k * dt_ns)
         r, rd, rdd = reference(t)
-        e, _, _, _, _, dp = controller.update(q, qdot, r, rd, rdd, dt)
+        e, _, _, _, _, dp = controller.update(q, qdot, r, rd, rdd, dt if k else 0.0)
         if t >= settle:
             abs_e = np.abs(e)
             sq_err += abs_e * abs_e
@@ -251,6 +255,8 @@ def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
         q, qdot = rk4_step(true.acceleration, q, qdot, dp, dt)
         if progress is not None and k % 1000 == 0:
             progress(k, n)
+    if progress is not None:
+        progress(n, n)
     duration = n * dt
     return BatchResult(
         factors=factors,

@@ -1,0 +1,148 @@
+"""Offline speed of the closed loop: prints figures, asserts nothing (not a test).
+
+Measures, on the paper's sines scenario (eq. 32, 100 s, dt = 1 ms, 100 000 steps):
+
+1. one run of :func:`pam_arm_sim.simulate.simulate` per law, in steps per second;
+2. the same run built with python-control (``control.nlsys`` as a discrete-time system with
+   ``dt`` and ``control.input_output_response``), whose update function is our own code
+   (``Plant.step`` after ``SlidingModeController.update``), so that the ratio measures the
+   machinery around the arithmetic and not the arithmetic;
+3. a Monte Carlo batch (:func:`pam_arm_sim.simulate.simulate_batch`) of 1000 runs per law,
+   in run-steps per second and wall time.
+
+Targets (issue 2): single run >= 250k steps/s and >= 3x python-control; 1000 runs of the
+100 s scenario in under 30 s. Run: ``.venv/bin/python benchmarks/offline.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+from pam_arm_control.law import SlidingModeController, make_law
+from pam_arm_reference.trajectories import make_reference
+from pam_arm_sim.model import preset
+from pam_arm_sim.plant import Plant, seconds
+from pam_arm_sim.simulate import Scenario, simulate, simulate_batch
+
+SINGLE_TARGET = 250_000  # steps/s
+RATIO_TARGET = 3.0  # simulate / python-control
+BATCH_TARGET = 30.0  # s for 1000 runs of 100 s
+
+
+def _best(repeat: int, work):
+    """The shortest wall time of ``repeat`` calls of ``work()``, and the last result: the
+    least disturbed by the other processes of a shared machine."""
+    best, result = float("inf"), None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = work()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def python_control_run(scenario: Scenario):
+    """The closed loop of ``scenario`` as a python-control discrete-time system.
+
+    The state (q, q̇) goes through python-control at every step; the update function puts it
+    into our Plant, asks our controller for ΔP at t_k and steps the plant, exactly as
+    :func:`simulate` does. The STA's integral stays in the controller object, which is right
+    because input_output_response calls the update function once per step, in order.
+
+    Returns
+    -------
+    (q, q̇) at the end [rad, rad/s], to check that both loops computed the same floats.
+    """
+    import control
+
+    cfg = scenario
+    n = cfg.plant.steps
+    plant = Plant.from_config(cfg.plant)
+    reference = make_reference(cfg.reference)
+    controller = SlidingModeController(preset(cfg.controller.model), make_law(cfg.controller),
+                                       cfg.controller.surface_slope)
+    dt = plant.dt
+    update = controller.update
+
+    def updfcn(t, x, u, params):
+        plant.q, plant.qdot = x[0], x[1]
+        r, rd, rdd = reference(t)
+        dp = update(plant.q, plant.qdot, r, rd, rdd, dt)[5]
+        plant.step(dp)
+        return (plant.q, plant.qdot)
+
+    system = control.nlsys(updfcn, None, inputs=0, states=2, outputs=2, dt=dt,
+                           name="pam_arm")
+    # The same time stamps as simulate (integer nanoseconds), so the references agree.
+    timepts = np.array([seconds(k * plant.dt_ns) for k in range(n)])
+    response = control.input_output_response(
+        system, timepts, 0.0, [cfg.plant.initial_position, cfg.plant.initial_velocity])
+    del response
+    return plant.q, plant.qdot
+
+
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "MISSED"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=1000, help="Monte Carlo runs (default 1000)")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="repetitions of each single run, the best counts (default 3)")
+    args = parser.parse_args()
+
+    import control
+
+    cpus = os.cpu_count()
+    load = os.getloadavg()[0]
+    print(f"pam-arm offline benchmark: Python {platform.python_version()}, numpy "
+          f"{np.__version__}, python-control {control.__version__}, {cpus} CPUs, load "
+          f"average {load:.2f} at the start" + (" (busy machine: figures are low)"
+                                                if load > 0.5 * cpus else ""))
+    scenarios = {law: Scenario.paper(law, "sines") for law in ("csmc", "sta")}
+    n = scenarios["csmc"].plant.steps
+    print(f"scenario: the paper's sines (eq. 32), {n * scenarios['csmc'].plant.dt:g} s, "
+          f"dt = {scenarios['csmc'].plant.dt * 1e3:g} ms, {n} steps; best of {args.repeat}\n")
+
+    print(f"{'':24}{'wall [s]':>10}{'steps/s':>12}   target")
+    ours, theirs = {}, {}
+    for law, scenario in scenarios.items():
+        wall, run = _best(args.repeat, lambda s=scenario: simulate(s))
+        ours[law] = (wall, run)
+        rate = n / wall
+        print(f"  simulate, {law:5}         {wall:10.3f}{rate / 1e3:11.0f}k   >= "
+              f"{SINGLE_TARGET / 1e3:.0f}k steps/s: {_verdict(rate >= SINGLE_TARGET)}")
+    for law, scenario in scenarios.items():
+        wall, final = _best(args.repeat, lambda s=scenario: python_control_run(s))
+        theirs[law] = wall
+        run = ours[law][1]
+        # The last recorded state is at t_{N−1}; the plant ends one step later, so compare
+        # with a run one step longer.
+        check = simulate(scenario, steps=n + 1)
+        same = (final[0] == check.q[-1] and final[1] == check.qdot[-1])
+        del run
+        print(f"  python-control, {law:5}   {wall:10.3f}{n / wall / 1e3:11.0f}k   "
+              f"(same floats as simulate: {'yes' if same else 'NO'})")
+    for law in scenarios:
+        ratio = theirs[law] / ours[law][0]
+        print(f"  ratio simulate / python-control, {law}: {ratio:.2f}x   >= "
+              f"{RATIO_TARGET:g}x: {_verdict(ratio >= RATIO_TARGET)}")
+
+    print(f"\n{'':24}{'wall [s]':>10}{'run-steps/s':>14}   target")
+    for law, scenario in scenarios.items():
+        start = time.perf_counter()
+        simulate_batch(scenario, runs=args.runs, seed=0)
+        wall = time.perf_counter() - start
+        scaled = wall * 1000 / args.runs
+        note = "" if args.runs == 1000 else f" (scaled to 1000 runs: {scaled:.1f} s)"
+        print(f"  batch {args.runs} runs, {law:5} {wall:10.2f}{args.runs * n / wall / 1e6:13.2f}M"
+              f"   < {BATCH_TARGET:g} s for 1000 runs: {_verdict(scaled < BATCH_TARGET)}{note}")
+
+
+if __name__ == "__main__":
+    main()

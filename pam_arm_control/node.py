@@ -1,0 +1,229 @@
+"""The controller node ``pam_arm_controller``: ΔP for every state of the arm.
+
+Subscribes ``joint_states`` and ``reference``, publishes ``delta_p`` (std_msgs/Float64, kPa)
+and ``controller_state`` (std_msgs/Float64MultiArray, labelled layout, see
+``pam_arm_control.law.STATE_FIELDS``) once per state answered.
+
+* ``mode: lockstep``: a state is answered only with the reference stamped for it, exactly
+  once per stamp; the run is then the same floats as the offline simulator.
+* ``mode: realtime``: a state is answered at once with the newest reference not newer than
+  it (usually one step old, since the reference takes one more hop); a reference older than
+  ``reference_timeout`` is still used, with a warning that it is stale.
+
+``law`` (csmc/sta) and every gain change while running; a law switch is bumpless. Input that
+cannot be trusted (wrong joint, NaN, empty arrays, stamps going backwards, a reference with
+no points) is ignored with a throttled reason and counted in ``controller_state``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+from trajectory_msgs.msg import JointTrajectory
+
+from pam_arm_control.law import (STATE_FIELDS, ControllerConfig, SlidingModeController,
+                                 SuperTwisting, make_law, sta_conditions)
+from pam_arm_sim.model import preset
+from pam_arm_sim.plant import seconds
+from pam_arm_sim.ros import (LOOP_QOS, ConfigParameters, matched, run, stamp_to_ns,
+                             use_sim_time_by_default)
+
+__all__ = ["ControllerNode", "main"]
+
+JOINT = "elbow"
+_KEEP_REFERENCES = 2000  # references held for states still to come (2 s at 1 kHz)
+
+
+class ControllerNode(Node):
+    """The sliding-mode controller as a ROS node (see the module docstring)."""
+
+    def __init__(self, node_name: str = "pam_arm_controller", **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        use_sim_time_by_default(self)
+        self.params = ConfigParameters(self, ControllerConfig, self._on_parameters)
+        cfg = self.params.config
+        self.controller = SlidingModeController(preset(cfg.model), make_law(cfg), cfg.surface_slope)
+        self.rejected = 0  #: input messages refused so far
+        self.answered = 0  #: states answered so far
+        self._references: dict[int, tuple] = {}  # stamp [ns] → (q_d, q̇_d, q̈_d)
+        self._pending = None  # lockstep: (t_ns, q, q̇) waiting for its reference
+        self._last_ns = None  # stamp of the last state answered
+        self._waiting_since = time.monotonic()
+        self._command = Float64()
+        self._state = Float64MultiArray(
+            layout=MultiArrayLayout(dim=[MultiArrayDimension(
+                label=",".join(STATE_FIELDS), size=len(STATE_FIELDS), stride=len(STATE_FIELDS))]),
+            data=[0.0] * len(STATE_FIELDS))
+        self._command_pub = self.create_publisher(Float64, "delta_p", LOOP_QOS)
+        self._state_pub = self.create_publisher(Float64MultiArray, "controller_state", LOOP_QOS)
+        self._state_sub = self.create_subscription(JointState, "joint_states",
+                                                   self._on_joint_state, LOOP_QOS)
+        self._reference_sub = self.create_subscription(JointTrajectory, "reference",
+                                                       self._on_reference, LOOP_QOS)
+        self.create_timer(0.5, self._on_watch)
+        self._reaches_plant = False  # lockstep: the first ΔP waits until it will reach the plant
+        self.create_timer(0.01, lambda: self._pending is not None and self._try_answer())
+        self.get_logger().info(f"{cfg.mode}, law {cfg.law}, λ = {cfg.surface_slope:g}, "
+                               f"nominal model {cfg.model}")
+        self._check_eq30()
+
+    # -- parameters --------------------------------------------------------------------
+
+    def _check_eq30(self) -> None:
+        law = self.controller.law
+        if isinstance(law, SuperTwisting):
+            conditions = sta_conditions(law, warn=False)
+            log = self.get_logger().info if conditions.satisfied else self.get_logger().warn
+            log(conditions.explain(law))
+
+    def _on_parameters(self, cfg: ControllerConfig, names: set) -> None:
+        c = self.controller
+        if "model" in names:
+            c.model = preset(cfg.model)
+        c.surface_slope = cfg.surface_slope
+        if "law" in names and cfg.law != c.law.name:
+            old = c.law.name
+            c.switch(make_law(cfg))
+            self.get_logger().info(f"law {old} → {cfg.law} from the next state (bumpless)")
+            self._check_eq30()
+        else:
+            c.law.tune(cfg)
+            if names & {"sta.gain", "sta.integral_gain", "sta.exponent"}:
+                self._check_eq30()
+
+    # -- input -------------------------------------------------------------------------
+
+    def _refuse(self, what: str) -> None:
+        self.rejected += 1
+        self.get_logger().warn(f"ignored {what}; {self.rejected} refused so far",
+                               throttle_duration_sec=1.0)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            i = msg.name.index(JOINT)
+        except ValueError:
+            return self._refuse(f"joint_states without joint '{JOINT}' (names {list(msg.name)})")
+        if len(msg.position) <= i or len(msg.velocity) <= i:
+            return self._refuse("joint_states with position or velocity missing for "
+                                f"'{JOINT}' ({len(msg.position)} positions, "
+                                f"{len(msg.velocity)} velocities)")
+        q, qdot = msg.position[i], msg.velocity[i]
+        if not (math.isfinite(q) and math.isfinite(qdot)):
+            return self._refuse(f"joint_states with q = {q!r}, q̇ = {qdot!r}")
+        t_ns = stamp_to_ns(msg.header.stamp)
+        last = self._last_ns
+        if last is not None and t_ns <= last:
+            if t_ns == last:
+                return  # the plant sent a state again after a wait: answered already
+            if t_ns == 0:
+                self.get_logger().info(f"a state at t = 0 after t = {seconds(last):g} s: a new "
+                                       "run; controller reset")
+                self._new_run(t_ns)
+            else:
+                return self._refuse(f"joint_states stamped {seconds(t_ns):g} s, before the last "
+                                    f"answered {seconds(last):g} s")
+        self._pending = (t_ns, q, qdot)
+        self._try_answer()
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        try:
+            j = list(msg.joint_names).index(JOINT)
+        except ValueError:
+            return self._refuse(f"reference without joint '{JOINT}' "
+                                f"(joint_names {list(msg.joint_names)})")
+        if not msg.points:
+            return self._refuse("reference with no points")
+        point = msg.points[0]
+        if len(point.positions) <= j:
+            return self._refuse(f"reference with no position for '{JOINT}'")
+        # Velocities and accelerations may be left out by a hand-made reference: then 0.
+        values = (point.positions[j],
+                  point.velocities[j] if len(point.velocities) > j else 0.0,
+                  point.accelerations[j] if len(point.accelerations) > j else 0.0)
+        if not all(math.isfinite(v) for v in values):
+            return self._refuse(f"reference with non-finite values {values}")
+        refs = self._references
+        refs[stamp_to_ns(msg.header.stamp)] = values
+        if len(refs) > _KEEP_REFERENCES:
+            del refs[next(iter(refs))]
+        if self._pending is not None:
+            self._try_answer()
+
+    # -- the answer --------------------------------------------------------------------
+
+    def _ready_for_lockstep(self) -> bool:
+        """Whether a ΔP published now reaches the plant (the node that sends the states)."""
+        if not self._reaches_plant:
+            plants = self.get_publishers_info_by_topic(self._state_sub.topic_name)
+            self._reaches_plant = bool(plants) and matched(
+                self, self._command_pub, (plants[0].node_namespace, plants[0].node_name))
+        return self._reaches_plant
+
+    def _try_answer(self) -> None:
+        t_ns, q, qdot = self._pending
+        refs = self._references
+        ref = refs.get(t_ns)
+        ref_ns = t_ns
+        lockstep = self.params.config.mode == "lockstep"
+        if lockstep and not self._ready_for_lockstep():
+            return  # the timer tries again
+        if ref is None:
+            if lockstep:
+                return  # wait for the reference stamped t_k
+            older = [s for s in refs if s <= t_ns]
+            if not older:
+                return
+            ref_ns = max(older)
+            ref = refs[ref_ns]
+        self._pending = None
+        age = seconds(t_ns - ref_ns)
+        if age > self.params.config.reference_timeout:
+            self.get_logger().warn(f"reference is stale: the newest is {age:.3f} s old; "
+                                   "holding it (is the reference node running?)",
+                                   throttle_duration_sec=1.0)
+        dt = seconds(t_ns - self._last_ns) if self._last_ns is not None else 0.0
+        c = self.controller
+        e, e_dot, s, u_eq, u_sw, dp = c.update(q, qdot, ref[0], ref[1], ref[2], dt)
+        self._last_ns = t_ns
+        self._waiting_since = time.monotonic()
+        for stamp in [s_ for s_ in refs if s_ < ref_ns]:
+            del refs[stamp]
+        if not math.isfinite(dp):
+            self.get_logger().error(f"ΔP = {dp!r} at t = {seconds(t_ns):g} s not published",
+                                    throttle_duration_sec=1.0)
+            return
+        self._command.data = dp
+        self._command_pub.publish(self._command)
+        self._state.data = [seconds(t_ns), e, e_dot, s, u_eq, u_sw, dp, c.law.integral,
+                            float(c.law.code), ref[0], age, float(self.rejected), c.u_sw_mean]
+        self._state_pub.publish(self._state)
+        self.answered += 1
+
+    def _new_run(self, t_ns: int) -> None:
+        self.controller.reset()
+        self._reaches_plant = False
+        self._references = {k: v for k, v in self._references.items() if k <= t_ns}
+        self._last_ns = None
+
+    def _on_watch(self) -> None:
+        if self._pending is None or self.params.config.mode != "lockstep":
+            return
+        waited = time.monotonic() - self._waiting_since
+        if waited > 1.0:
+            self.get_logger().warn(
+                f"lockstep: the state at t = {seconds(self._pending[0]):g} s waits for its "
+                f"reference ({self.count_publishers(self._reference_sub.topic_name)} publisher(s))",
+                throttle_duration_sec=2.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``pam-arm-controller``."""
+    return run(lambda context: [ControllerNode(context=context)], args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

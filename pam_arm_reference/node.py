@@ -1,0 +1,76 @@
+"""The reference node ``pam_arm_reference``: q_d, q̇_d, q̈_d for every tick of sim time.
+
+Subscribes ``/clock`` and, for each tick t, publishes ``reference``
+(trajectory_msgs/JointTrajectory, joint ``elbow``, one point with positions, velocities and
+accelerations = q_d(t), q̇_d(t), q̈_d(t), header stamp = t). Being driven by the clock, it
+runs at the plant's rate in both time modes; ``profile`` and every trajectory parameter can be
+changed while running.
+"""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from pam_arm_reference.trajectories import ReferenceConfig, make_reference
+from pam_arm_sim.plant import seconds
+from pam_arm_sim.ros import (LOOP_QOS, ConfigParameters, matched, run, stamp_to_ns,
+                             use_sim_time_by_default)
+
+__all__ = ["ReferenceNode", "main"]
+
+
+class ReferenceNode(Node):
+    """Publishes the reference for each ``/clock`` tick (see the module docstring)."""
+
+    def __init__(self, node_name: str = "pam_arm_reference", **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        use_sim_time_by_default(self)
+        self.params = ConfigParameters(self, ReferenceConfig, self._on_parameters)
+        self.trajectory = make_reference(self.params.config)
+        point = JointTrajectoryPoint(positions=[0.0], velocities=[0.0], accelerations=[0.0],
+                                     time_from_start=Duration())
+        self._msg = JointTrajectory(joint_names=["elbow"], points=[point])
+        self._pub = self.create_publisher(JointTrajectory, "reference", LOOP_QOS)
+        self.create_subscription(Clock, "/clock", self._on_clock, LOOP_QOS)
+        # Until the controller's subscription is matched, the newest reference is held and
+        # sent from this timer: lost, the first one would stall a lockstep run.
+        self._held = False
+        self._until_matched = self.create_timer(0.01, self._send_held)
+        self.get_logger().info(f"reference: {self.trajectory}")
+
+    def _on_parameters(self, cfg: ReferenceConfig, names: set) -> None:
+        self.trajectory = make_reference(cfg)
+        self.get_logger().info(f"reference now {self.trajectory}")
+
+    def _on_clock(self, msg: Clock) -> None:
+        q_d, qdot_d, qddot_d = self.trajectory(seconds(stamp_to_ns(msg.clock)))
+        out = self._msg
+        out.header.stamp = msg.clock
+        point = out.points[0]
+        point.positions[0] = q_d
+        point.velocities[0] = qdot_d
+        point.accelerations[0] = qddot_d
+        if self._until_matched is None:
+            self._pub.publish(out)
+        else:
+            self._held = True
+            self._send_held()
+
+    def _send_held(self) -> None:
+        if self._held and matched(self, self._pub):
+            self._pub.publish(self._msg)
+            self._held = False
+            self.destroy_timer(self._until_matched)
+            self._until_matched = None
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``pam-arm-reference``."""
+    return run(lambda context: [ReferenceNode(context=context)], args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

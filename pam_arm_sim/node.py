@@ -1,0 +1,235 @@
+"""The plant node ``pam_arm_sim``: owns sim time, steps the arm, publishes its state.
+
+Publishes ``/clock`` and ``joint_states`` (joint ``elbow``: q, q̇, τ) for every step t_k and
+subscribes ``delta_p``. Two modes (parameter ``mode``):
+
+* ``realtime``: a 1 kHz wall-clock schedule on the dt grid (late ticks catch up, so it never
+  drifts); the latest ΔP is held; no ΔP for ``command_timeout`` → safe state ΔP = 0.
+* ``lockstep``: publish the state for t_k, advance when the ΔP answering it arrives. While it
+  waits longer than ``command_timeout`` (wall time) it says for which peer and publishes the
+  pending state again, so a restarted controller or reference picks the run up where it
+  stopped.
+
+Both start once a controller (a ``delta_p`` publisher and a ``joint_states`` subscriber) and a
+reference (a ``reference`` publisher) are on the graph.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from pam_arm_sim.plant import PLAUSIBLE_DELTA_P, Plant, PlantConfig
+from pam_arm_sim.ros import LOOP_QOS, ConfigParameters, matched, run
+
+__all__ = ["PlantNode", "main"]
+
+JOINT = "elbow"
+_CATCH_UP = 100  # steps; a realtime tick later than this skips ahead instead of bursting
+_STALL = 1.0  # s of wall time; a lockstep wait this long is a lost peer, not a slow one
+
+
+class PlantNode(Node):
+    """The simulated arm as a ROS node (see the module docstring)."""
+
+    def __init__(self, node_name: str = "pam_arm_sim", **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        self.params = ConfigParameters(self, PlantConfig, self._on_parameters)
+        cfg = self.params.config
+        self.plant = Plant.from_config(cfg)
+        self.finished = Future()  #: done after ``duration`` of sim time
+        self.started = False
+        self._ready_checks = 0
+        self.skipped = 0  #: realtime steps skipped after a very late tick
+        self.safe = False  #: in the safe state (no ΔP for ``command_timeout``)
+        self._last_command_k = 0  # step at which the last good ΔP arrived
+        self._latest = 0.0  # realtime: the ΔP held until the next one arrives
+        self._state = JointState(name=[JOINT], position=[0.0], velocity=[0.0], effort=[0.0])
+        self._clock_msg = Clock()
+        self._state_pub = self.create_publisher(JointState, "joint_states", LOOP_QOS)
+        self._clock_pub = self.create_publisher(Clock, "/clock", LOOP_QOS)
+        self._command_sub = self.create_subscription(Float64, "delta_p", self._on_delta_p, LOOP_QOS)
+        self._lockstep = cfg.mode == "lockstep"
+        self._waiting_since = time.monotonic()
+        self._t0 = 0  # monotonic ns of step 0 (realtime)
+        self._watch = self.create_timer(min(cfg.command_timeout, 0.05), self._on_watch)
+        self._tick = None
+        self._progress = (time.monotonic(), 0)  # wall time and step of the last progress line
+        self.create_timer(2.0, self._on_progress)
+        self.get_logger().info(
+            f"{cfg.mode}, dt = {cfg.dt:g} s, model {cfg.model} with {cfg.uncertainty:+.1%} on "
+            f"every δ, q0 = {cfg.initial_position:g} rad; waiting for a controller and a reference")
+
+    # -- parameters --------------------------------------------------------------------
+
+    def _on_parameters(self, cfg: PlantConfig, names: set) -> None:
+        plant = self.plant
+        if names & {"model", "uncertainty"}:
+            plant.set_model(cfg.true_model())
+        plant.limit = cfg.delta_p_limit
+        if cfg.delay_steps != plant.delay_steps:
+            plant.set_delay(cfg.delay_steps)
+
+    # -- the loop ----------------------------------------------------------------------
+
+    def _peers(self) -> list[str]:
+        """What is missing for the loop to run, in words; empty when all is there."""
+        # Graph queries take names as given, not remapped: ask with the resolved names.
+        missing = []
+        if self._state_pub.get_subscription_count() == 0:
+            missing.append(f"a {self._state_pub.topic_name} subscriber (the controller)")
+        if self.count_publishers(self._command_sub.topic_name) == 0:
+            missing.append(f"a {self._command_sub.topic_name} publisher (the controller)")
+        reference = self.resolve_topic_name("reference")
+        if self.count_publishers(reference) == 0:
+            missing.append(f"a {reference} publisher (the reference node)")
+        return missing
+
+    def _all_matched(self) -> bool:
+        return all(matched(self, pub) for pub in (self._state_pub, self._clock_pub))
+
+    def _publish_state(self) -> None:
+        plant = self.plant
+        t_ns = plant.t_ns
+        sec, nanosec = divmod(t_ns, 1_000_000_000)
+        clock = self._clock_msg.clock
+        clock.sec, clock.nanosec = sec, nanosec
+        self._clock_pub.publish(self._clock_msg)
+        msg = self._state
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        msg.position[0] = plant.q
+        msg.velocity[0] = plant.qdot
+        msg.effort[0] = plant.torque
+        self._state_pub.publish(msg)
+
+    def _start(self) -> None:
+        self.started = True
+        cfg = self.params.config
+        self.get_logger().info("controller and reference found: running"
+                               + (f" for {cfg.duration:g} s of sim time" if cfg.duration else ""))
+        if self._lockstep:
+            self._waiting_since = time.monotonic()
+            self._publish_state()
+        else:
+            self._t0 = time.monotonic_ns()
+            self._publish_state()
+            self._tick = self.create_timer(cfg.dt, self._on_tick)
+
+    def _done(self) -> bool:
+        steps = self.params.config.steps
+        if steps and self.plant.k >= steps and not self.finished.done():
+            self.get_logger().info(f"done: {self.plant.t:g} s of sim time in {self.plant.k} steps")
+            if self._tick is not None:
+                self._tick.cancel()
+            self.finished.set_result(self.plant.k)
+        return self.finished.done()
+
+    def _on_delta_p(self, msg: Float64) -> None:
+        value = msg.data
+        plant = self.plant
+        good = plant.accepts(value)
+        if good:
+            self._last_command_k = plant.k
+            if self.safe:
+                self.safe = False
+                self.get_logger().info("delta_p is back: leaving the safe state")
+        else:
+            plant.rejected += 1
+            self.get_logger().warn(
+                f"delta_p = {value!r} refused (not finite, or |ΔP| > {PLAUSIBLE_DELTA_P:g} kPa): "
+                f"holding {plant.last_good:g} kPa; {plant.rejected} refused so far",
+                throttle_duration_sec=1.0)
+        if not self._lockstep:
+            if good:
+                self._latest = value
+            return
+        if self.started and not self.finished.done():
+            # The answer for the pending state, even when refused: the step goes on with the
+            # last good ΔP held, as it would in realtime.
+            plant.step(value if good else plant.last_good)
+            self._waiting_since = time.monotonic()
+            if not self._done():
+                self._publish_state()
+
+    def _on_tick(self) -> None:
+        plant = self.plant
+        cfg = self.params.config
+        due = (time.monotonic_ns() - self._t0) // plant.dt_ns
+        behind = due - plant.k
+        if behind > _CATCH_UP:
+            # Far too late (the machine stalled): skip ahead rather than race through the
+            # backlog; the skipped steps are counted, the grid is kept.
+            self.skipped += behind - 1
+            self._t0 += (behind - 1) * plant.dt_ns
+            self.get_logger().warn(f"realtime: {behind} steps late, skipped {behind - 1}",
+                                   throttle_duration_sec=1.0)
+            behind = 1
+        timeout_steps = cfg.command_timeout / cfg.dt
+        for _ in range(behind):
+            if plant.k - self._last_command_k > timeout_steps:
+                if not self.safe:
+                    self.safe = True
+                    plant.hold_safe()
+                    self.get_logger().warn(f"no delta_p for {cfg.command_timeout:g} s: safe state "
+                                           "ΔP = 0 until commands return")
+                plant.step(0.0)
+            else:
+                plant.step(self._latest)
+            if self._done():
+                return
+            self._publish_state()
+
+    def _on_progress(self) -> None:
+        if not self.started or self.finished.done():
+            return
+        now, k = time.monotonic(), self.plant.k
+        rate = (k - self._progress[1]) / (now - self._progress[0])
+        self._progress = (now, k)
+        cfg = self.params.config
+        total = f" of {cfg.duration:g}" if cfg.duration else ""
+        extra = f", {self.skipped} skipped" if self.skipped else ""
+        extra += ", SAFE STATE" if self.safe else ""
+        self.get_logger().info(f"t = {self.plant.t:.1f}{total} s, {rate:.0f} steps/s "
+                               f"({rate * cfg.dt:.1f}x real time){extra}")
+
+    def _on_watch(self) -> None:
+        if self.finished.done():
+            return
+        if not self.started:
+            # Start once the peers are there and every subscriber the graph shows (a recorder
+            # too) is matched, and that has held for a few checks: who joins at the same
+            # moment then sees the run from t = 0.
+            ready = not self._peers() and self._all_matched()
+            self._ready_checks = self._ready_checks + 1 if ready else 0
+            if self._ready_checks >= 4:
+                self._start()
+                self._progress = (time.monotonic(), 0)
+            return
+        if not self._lockstep:
+            return
+        waited = time.monotonic() - self._waiting_since
+        if waited < max(self.params.config.command_timeout, _STALL):
+            return
+        missing = self._peers()
+        self.get_logger().warn(
+            f"lockstep: waiting {waited:.1f} s for the delta_p answering t = {self.plant.t:g} s"
+            + (f"; missing {', '.join(missing)}" if missing else "; peers are there, sending "
+               "the state again"), throttle_duration_sec=2.0)
+        # A peer that (re)joined missed the state it must answer: send it again. A live
+        # controller answers each stamp once, so the repeat cannot give a second answer.
+        self._publish_state()
+        self._waiting_since = time.monotonic()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``pam-arm-sim``."""
+    return run(lambda context: [PlantNode(context=context)], args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,20 @@
+"""The paper's four runs, simulated once per test process and shared by the test modules
+that check claims on them (each run is deterministic, so sharing changes nothing)."""
+
+from __future__ import annotations
+
+import functools
+
+from pam_arm_sim.simulate import PAPER_SCENARIOS, Run, simulate
+
+SCENARIOS = {scenario.name: scenario for scenario in PAPER_SCENARIOS}
+
+
+@functools.cache
+def paper_run(name: str) -> Run:
+    """``csmc_sines``, ``sta_sines`` (100 s) or ``csmc_steps``, ``sta_steps`` (60 s)."""
+    return simulate(SCENARIOS[name])
+
+
+def paper_runs() -> dict[str, Run]:
+    return {name: paper_run(name) for name in SCENARIOS}
