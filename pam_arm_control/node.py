@@ -21,16 +21,18 @@ import math
 import time
 
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import Float64, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from pam_arm_control.law import (STATE_FIELDS, ControllerConfig, SlidingModeController,
                                  SuperTwisting, make_law, sta_conditions)
+from pam_arm_sim import wire
 from pam_arm_sim.model import preset
 from pam_arm_sim.plant import seconds
 from pam_arm_sim.ros import (LOOP_QOS, ConfigParameters, matched, run, stamp_to_ns,
-                             use_sim_time_by_default)
+                             use_sim_time_by_default, wall_timer)
 
 __all__ = ["ControllerNode", "main"]
 
@@ -53,20 +55,19 @@ class ControllerNode(Node):
         self._pending = None  # lockstep: (t_ns, q, q̇) waiting for its reference
         self._last_ns = None  # stamp of the last state answered
         self._waiting_since = time.monotonic()
-        self._command = Float64()
-        self._state = Float64MultiArray(
-            layout=MultiArrayLayout(dim=[MultiArrayDimension(
-                label=",".join(STATE_FIELDS), size=len(STATE_FIELDS), stride=len(STATE_FIELDS))]),
-            data=[0.0] * len(STATE_FIELDS))
+        # The loop's messages come in and go out serialized (pam_arm_sim.wire): the same
+        # bytes, a fraction of the cost; messages of another layout take the ordinary path.
+        self._joint_wire, self._reference_wire = wire.joint_state(JOINT), wire.reference(JOINT)
+        self._command_wire, self._state_wire = wire.float64(), wire.float64_array(STATE_FIELDS)
         self._command_pub = self.create_publisher(Float64, "delta_p", LOOP_QOS)
         self._state_pub = self.create_publisher(Float64MultiArray, "controller_state", LOOP_QOS)
         self._state_sub = self.create_subscription(JointState, "joint_states",
-                                                   self._on_joint_state, LOOP_QOS)
+                                                   self._on_joint_state_data, LOOP_QOS, raw=True)
         self._reference_sub = self.create_subscription(JointTrajectory, "reference",
-                                                       self._on_reference, LOOP_QOS)
-        self.create_timer(0.5, self._on_watch)
+                                                       self._on_reference_data, LOOP_QOS, raw=True)
+        wall_timer(self, 0.5, self._on_watch)
         self._reaches_plant = False  # lockstep: the first ΔP waits until it will reach the plant
-        self.create_timer(0.01, lambda: self._pending is not None and self._try_answer())
+        wall_timer(self, 0.01, lambda: self._pending is not None and self._try_answer())
         self.get_logger().info(f"{cfg.mode}, law {cfg.law}, λ = {cfg.surface_slope:g}, "
                                f"nominal model {cfg.model}")
         self._check_eq30()
@@ -102,6 +103,18 @@ class ControllerNode(Node):
         self.get_logger().warn(f"ignored {what}; {self.rejected} refused so far",
                                throttle_duration_sec=1.0)
 
+    def _on_joint_state_data(self, data: bytes) -> None:
+        fast = self._joint_wire.read(data)  # (sec, nanosec, q, q̇, τ) of our one-joint layout
+        if fast is None:
+            return self._on_joint_state(deserialize_message(data, JointState))
+        self._take_state(fast[0] * 1_000_000_000 + fast[1], fast[2], fast[3])
+
+    def _on_reference_data(self, data: bytes) -> None:
+        fast = self._reference_wire.read(data)  # (sec, nanosec, q_d, q̇_d, q̈_d)
+        if fast is None:
+            return self._on_reference(deserialize_message(data, JointTrajectory))
+        self._take_reference(fast[0] * 1_000_000_000 + fast[1], fast[2:])
+
     def _on_joint_state(self, msg: JointState) -> None:
         try:
             i = msg.name.index(JOINT)
@@ -111,10 +124,11 @@ class ControllerNode(Node):
             return self._refuse("joint_states with position or velocity missing for "
                                 f"'{JOINT}' ({len(msg.position)} positions, "
                                 f"{len(msg.velocity)} velocities)")
-        q, qdot = msg.position[i], msg.velocity[i]
+        self._take_state(stamp_to_ns(msg.header.stamp), msg.position[i], msg.velocity[i])
+
+    def _take_state(self, t_ns: int, q: float, qdot: float) -> None:
         if not (math.isfinite(q) and math.isfinite(qdot)):
             return self._refuse(f"joint_states with q = {q!r}, q̇ = {qdot!r}")
-        t_ns = stamp_to_ns(msg.header.stamp)
         last = self._last_ns
         if last is not None and t_ns <= last:
             if t_ns == last:
@@ -144,10 +158,13 @@ class ControllerNode(Node):
         values = (point.positions[j],
                   point.velocities[j] if len(point.velocities) > j else 0.0,
                   point.accelerations[j] if len(point.accelerations) > j else 0.0)
+        self._take_reference(stamp_to_ns(msg.header.stamp), values)
+
+    def _take_reference(self, t_ns: int, values: tuple) -> None:
         if not all(math.isfinite(v) for v in values):
             return self._refuse(f"reference with non-finite values {values}")
         refs = self._references
-        refs[stamp_to_ns(msg.header.stamp)] = values
+        refs[t_ns] = values
         if len(refs) > _KEEP_REFERENCES:
             del refs[next(iter(refs))]
         if self._pending is not None:
@@ -196,11 +213,10 @@ class ControllerNode(Node):
             self.get_logger().error(f"ΔP = {dp!r} at t = {seconds(t_ns):g} s not published",
                                     throttle_duration_sec=1.0)
             return
-        self._command.data = dp
-        self._command_pub.publish(self._command)
-        self._state.data = [seconds(t_ns), e, e_dot, s, u_eq, u_sw, dp, c.law.integral,
-                            float(c.law.code), ref[0], age, float(self.rejected), c.u_sw_mean]
-        self._state_pub.publish(self._state)
+        self._command_pub.publish(self._command_wire.write(dp))
+        self._state_pub.publish(self._state_wire.write(
+            seconds(t_ns), e, e_dot, s, u_eq, u_sw, dp, c.law.integral, float(c.law.code),
+            ref[0], age, float(self.rejected), c.u_sw_mean))
         self.answered += 1
 
     def _new_run(self, t_ns: int) -> None:

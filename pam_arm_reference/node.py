@@ -9,15 +9,16 @@ changed while running.
 
 from __future__ import annotations
 
-from builtin_interfaces.msg import Duration
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from pam_arm_reference.trajectories import ReferenceConfig, make_reference
+from pam_arm_sim import wire
 from pam_arm_sim.plant import seconds
-from pam_arm_sim.ros import (LOOP_QOS, ConfigParameters, matched, run, stamp_to_ns,
-                             use_sim_time_by_default)
+from pam_arm_sim.ros import (LOOP_QOS, ConfigParameters, matched, run, use_sim_time_by_default,
+                             wall_timer)
 
 __all__ = ["ReferenceNode", "main"]
 
@@ -30,29 +31,29 @@ class ReferenceNode(Node):
         use_sim_time_by_default(self)
         self.params = ConfigParameters(self, ReferenceConfig, self._on_parameters)
         self.trajectory = make_reference(self.params.config)
-        point = JointTrajectoryPoint(positions=[0.0], velocities=[0.0], accelerations=[0.0],
-                                     time_from_start=Duration())
-        self._msg = JointTrajectory(joint_names=["elbow"], points=[point])
+        # Serialized in and out (pam_arm_sim.wire): the same bytes, a fraction of the cost.
+        self._clock_wire, self._reference_wire = wire.clock(), wire.reference("elbow")
+        self._msg = b""
         self._pub = self.create_publisher(JointTrajectory, "reference", LOOP_QOS)
-        self.create_subscription(Clock, "/clock", self._on_clock, LOOP_QOS)
+        self.create_subscription(Clock, "/clock", self._on_clock, LOOP_QOS, raw=True)
         # Until the controller's subscription is matched, the newest reference is held and
         # sent from this timer: lost, the first one would stall a lockstep run.
         self._held = False
-        self._until_matched = self.create_timer(0.01, self._send_held)
+        self._until_matched = wall_timer(self, 0.01, self._send_held)
         self.get_logger().info(f"reference: {self.trajectory}")
 
     def _on_parameters(self, cfg: ReferenceConfig, names: set) -> None:
         self.trajectory = make_reference(cfg)
         self.get_logger().info(f"reference now {self.trajectory}")
 
-    def _on_clock(self, msg: Clock) -> None:
-        q_d, qdot_d, qddot_d = self.trajectory(seconds(stamp_to_ns(msg.clock)))
-        out = self._msg
-        out.header.stamp = msg.clock
-        point = out.points[0]
-        point.positions[0] = q_d
-        point.velocities[0] = qdot_d
-        point.accelerations[0] = qddot_d
+    def _on_clock(self, data: bytes) -> None:
+        stamp = self._clock_wire.read(data)
+        if stamp is None:
+            clock = deserialize_message(data, Clock).clock
+            stamp = clock.sec, clock.nanosec
+        sec, nanosec = stamp
+        q_d, qdot_d, qddot_d = self.trajectory(seconds(sec * 1_000_000_000 + nanosec))
+        out = self._msg = self._reference_wire.write(sec, nanosec, q_d, qdot_d, qddot_d)
         if self._until_matched is None:
             self._pub.publish(out)
         else:

@@ -19,13 +19,15 @@ from __future__ import annotations
 import time
 
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from pam_arm_sim import wire
 from pam_arm_sim.plant import PLAUSIBLE_DELTA_P, Plant, PlantConfig
-from pam_arm_sim.ros import LOOP_QOS, ConfigParameters, matched, run
+from pam_arm_sim.ros import LOOP_QOS, ConfigParameters, matched, run, wall_timer
 
 __all__ = ["PlantNode", "main"]
 
@@ -42,6 +44,7 @@ class PlantNode(Node):
         self.params = ConfigParameters(self, PlantConfig, self._on_parameters)
         cfg = self.params.config
         self.plant = Plant.from_config(cfg)
+        self._steps = cfg.steps  # of the run; 0 = run on
         self.finished = Future()  #: done after ``duration`` of sim time
         self.started = False
         self._ready_checks = 0
@@ -49,18 +52,21 @@ class PlantNode(Node):
         self.safe = False  #: in the safe state (no ΔP for ``command_timeout``)
         self._last_command_k = 0  # step at which the last good ΔP arrived
         self._latest = 0.0  # realtime: the ΔP held until the next one arrives
-        self._state = JointState(name=[JOINT], position=[0.0], velocity=[0.0], effort=[0.0])
-        self._clock_msg = Clock()
+        # The loop's messages go out and come in serialized (pam_arm_sim.wire): same bytes,
+        # a fraction of the cost at 1 kHz.
+        self._state_wire, self._clock_wire = wire.joint_state(JOINT), wire.clock()
+        self._command_wire = wire.float64()
         self._state_pub = self.create_publisher(JointState, "joint_states", LOOP_QOS)
         self._clock_pub = self.create_publisher(Clock, "/clock", LOOP_QOS)
-        self._command_sub = self.create_subscription(Float64, "delta_p", self._on_delta_p, LOOP_QOS)
+        self._command_sub = self.create_subscription(Float64, "delta_p", self._on_delta_p, LOOP_QOS,
+                                                     raw=True)
         self._lockstep = cfg.mode == "lockstep"
         self._waiting_since = time.monotonic()
         self._t0 = 0  # monotonic ns of step 0 (realtime)
-        self._watch = self.create_timer(min(cfg.command_timeout, 0.05), self._on_watch)
+        self._watch = wall_timer(self, min(cfg.command_timeout, 0.05), self._on_watch)
         self._tick = None
         self._progress = (time.monotonic(), 0)  # wall time and step of the last progress line
-        self.create_timer(2.0, self._on_progress)
+        wall_timer(self, 2.0, self._on_progress)
         self.get_logger().info(
             f"{cfg.mode}, dt = {cfg.dt:g} s, model {cfg.model} with {cfg.uncertainty:+.1%} on "
             f"every δ, q0 = {cfg.initial_position:g} rad; waiting for a controller and a reference")
@@ -72,6 +78,7 @@ class PlantNode(Node):
         if names & {"model", "uncertainty"}:
             plant.set_model(cfg.true_model())
         plant.limit = cfg.delta_p_limit
+        self._steps = cfg.steps
         if cfg.delay_steps != plant.delay_steps:
             plant.set_delay(cfg.delay_steps)
 
@@ -95,17 +102,9 @@ class PlantNode(Node):
 
     def _publish_state(self) -> None:
         plant = self.plant
-        t_ns = plant.t_ns
-        sec, nanosec = divmod(t_ns, 1_000_000_000)
-        clock = self._clock_msg.clock
-        clock.sec, clock.nanosec = sec, nanosec
-        self._clock_pub.publish(self._clock_msg)
-        msg = self._state
-        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        msg.position[0] = plant.q
-        msg.velocity[0] = plant.qdot
-        msg.effort[0] = plant.torque
-        self._state_pub.publish(msg)
+        sec, nanosec = divmod(plant.t_ns, 1_000_000_000)
+        self._clock_pub.publish(self._clock_wire.write(sec, nanosec))
+        self._state_pub.publish(self._state_wire.write(sec, nanosec, plant.q, plant.qdot, plant.torque))
 
     def _start(self) -> None:
         self.started = True
@@ -118,10 +117,10 @@ class PlantNode(Node):
         else:
             self._t0 = time.monotonic_ns()
             self._publish_state()
-            self._tick = self.create_timer(cfg.dt, self._on_tick)
+            self._tick = wall_timer(self, cfg.dt, self._on_tick)
 
     def _done(self) -> bool:
-        steps = self.params.config.steps
+        steps = self._steps
         if steps and self.plant.k >= steps and not self.finished.done():
             self.get_logger().info(f"done: {self.plant.t:g} s of sim time in {self.plant.k} steps")
             if self._tick is not None:
@@ -129,8 +128,9 @@ class PlantNode(Node):
             self.finished.set_result(self.plant.k)
         return self.finished.done()
 
-    def _on_delta_p(self, msg: Float64) -> None:
-        value = msg.data
+    def _on_delta_p(self, data: bytes) -> None:
+        fast = self._command_wire.read(data)
+        value = fast[0] if fast is not None else deserialize_message(data, Float64).data
         plant = self.plant
         good = plant.accepts(value)
         if good:

@@ -11,6 +11,7 @@ from typing import Any, Callable, Iterable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -22,7 +23,7 @@ from rclpy.task import Future
 from pam_arm_sim.schema import Spec, from_parameters, specs
 
 __all__ = ["LOOP_QOS", "StartupError", "ConfigParameters", "run", "stamp_to_ns",
-           "use_sim_time_by_default", "matched"]
+           "use_sim_time_by_default", "matched", "wall_timer"]
 
 #: The 1 kHz loop topics (joint_states, reference, delta_p, controller_state, /clock):
 #: reliable, so lockstep never loses a step, and deep enough (0.1 s at 1 kHz) that a
@@ -32,6 +33,12 @@ LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 
 class StartupError(Exception):
     """A node cannot start (e.g. a bad parameter in YAML); the message is one line for the user."""
+
+
+def wall_timer(node: Node, period: float, callback: Callable[[], Any]):
+    """A timer on the steady clock: watchdogs and pacing must run on wall time even when the
+    node's clock is sim time (which stands still while a lockstep run waits)."""
+    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def matched(node: Node, publisher, needs: tuple[str, str] | None = None) -> bool:

@@ -1,0 +1,165 @@
+"""Serialized messages on the 1 kHz path without building Python message objects.
+
+rclpy turns every message into Python objects and back: ~5-15 µs a message, a large share of
+a lockstep step. The loop's messages have fixed layouts (one joint, a known name), so a
+:class:`Template` serializes an example once with rclpy's own serializer, finds where each
+value sits, and from then on writes values into a copy of those bytes, or reads them out of
+received bytes that have the same layout. Bytes of any other layout (another joint name, more
+joints, a longer frame_id) are not for the fast path: :meth:`Template.read` returns None and
+the caller deserializes them the ordinary way. The bytes are exactly rclpy's, so nothing on
+the wire changes.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Any, Callable
+
+from rclpy.serialization import serialize_message
+
+__all__ = ["Template", "joint_state", "clock", "reference", "float64", "float64_array"]
+
+_FORMATS = {"d": 8, "i": 4, "I": 4}
+
+
+class Template:
+    """The serialized layout of one example message, with named value slots.
+
+    Parameters
+    ----------
+    example : message
+        A message with the layout to reuse (its values are irrelevant).
+    slots : dict
+        name → (setter, format): ``setter(msg, value)`` puts a value into the example, and
+        format is a struct code (``d`` float64, ``i`` int32, ``I`` uint32).
+    """
+
+    def __init__(self, example: Any, slots: dict[str, tuple[Callable[[Any, Any], None], str]]) -> None:
+        self.names = tuple(slots)
+        offsets = []
+        for i, (name, (setter, fmt)) in enumerate(slots.items()):
+            offsets.append((name, fmt, self._locate(example, slots, name, i)))
+        self._bytes = serialize_message(example)
+        self._buffer = bytearray(self._bytes)
+        self._packers = [(struct.Struct("<" + fmt), off) for _, fmt, off in offsets]
+        layout = sorted((off, off + _FORMATS[fmt]) for _, fmt, off in offsets)
+        # Every byte that is not a value must match for a received message to take the fast path.
+        self._fixed = []
+        start = 0
+        for lo, hi in layout:
+            if lo > start:
+                self._fixed.append((start, lo, self._bytes[start:lo]))
+            start = hi
+        if start < len(self._bytes):
+            self._fixed.append((start, len(self._bytes), self._bytes[start:]))
+        self.size = len(self._bytes)
+
+    @staticmethod
+    def _locate(example, slots, name, i) -> int:
+        """The offset of slot ``name``: serialize with two distinct markers in it."""
+        setter, fmt = slots[name]
+        found = []
+        for marker in (_marker(fmt, i, 0), _marker(fmt, i, 1)):
+            setter(example, marker)
+            data = serialize_message(example)
+            pattern = struct.pack("<" + fmt, marker)
+            at = data.find(pattern)
+            if at < 0 or data.find(pattern, at + 1) >= 0:
+                raise ValueError(f"slot {name}: marker not found exactly once")
+            found.append(at)
+        setter(example, _marker(fmt, i, 2))
+        if found[0] != found[1]:
+            raise ValueError(f"slot {name}: the layout moves with the value")
+        return found[0]
+
+    def write(self, *values) -> bytes:
+        """Serialized bytes with ``values`` in the slots, in the order they were given."""
+        buf = self._buffer
+        for (packer, off), value in zip(self._packers, values):
+            packer.pack_into(buf, off, value)
+        return bytes(buf)
+
+    def read(self, data: bytes) -> tuple | None:
+        """The slot values of ``data`` if it has this layout, else None."""
+        if len(data) != self.size:
+            return None
+        for lo, hi, fixed in self._fixed:
+            if data[lo:hi] != fixed:
+                return None
+        return tuple(packer.unpack_from(data, off)[0] for packer, off in self._packers)
+
+
+def _marker(fmt: str, slot: int, variant: int):
+    """A value unlikely to occur anywhere else in a small message."""
+    k = 3 * slot + variant + 1  # distinct for every slot and variant (0, 1, 2)
+    if fmt == "d":
+        return 1.2345678901234567e-200 * k
+    return (0x5A3C0000 if fmt == "I" else 0x1A3C0000) + k
+
+
+# -- the loop's messages -----------------------------------------------------------------
+
+def _stamp(attr: str):
+    """Setter of the header stamp's ``sec`` or ``nanosec``."""
+    return lambda m, v: setattr(m.header.stamp, attr, v)
+
+
+def _item(field: str, index: int = 0):
+    """Setter of element ``index`` of the array ``field`` (dotted path from the message)."""
+    def set_(m, v):
+        obj = m
+        *path, last = field.split(".")
+        for part in path:
+            obj = obj[int(part)] if part.isdigit() else getattr(obj, part)
+        getattr(obj, last)[index] = v
+    return set_
+
+
+def joint_state(joint: str) -> Template:
+    """sensor_msgs/JointState of one joint: slots sec, nanosec, position, velocity, effort."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=[joint], position=[0.0], velocity=[0.0], effort=[0.0])
+    return Template(msg, {"sec": (_stamp("sec"), "i"), "nanosec": (_stamp("nanosec"), "I"),
+                          "position": (_item("position"), "d"), "velocity": (_item("velocity"), "d"),
+                          "effort": (_item("effort"), "d")})
+
+
+def clock() -> Template:
+    """rosgraph_msgs/Clock: slots sec, nanosec."""
+    from rosgraph_msgs.msg import Clock
+
+    return Template(Clock(), {"sec": (lambda m, v: setattr(m.clock, "sec", v), "i"),
+                              "nanosec": (lambda m, v: setattr(m.clock, "nanosec", v), "I")})
+
+
+def reference(joint: str) -> Template:
+    """trajectory_msgs/JointTrajectory of one joint and one point: slots sec, nanosec, and the
+    point's position, velocity, acceleration."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    point = JointTrajectoryPoint(positions=[0.0], velocities=[0.0], accelerations=[0.0],
+                                 time_from_start=Duration())
+    msg = JointTrajectory(joint_names=[joint], points=[point])
+    return Template(msg, {"sec": (_stamp("sec"), "i"), "nanosec": (_stamp("nanosec"), "I"),
+                          "position": (_item("points.0.positions"), "d"),
+                          "velocity": (_item("points.0.velocities"), "d"),
+                          "acceleration": (_item("points.0.accelerations"), "d")})
+
+
+def float64() -> Template:
+    """std_msgs/Float64: slot data."""
+    from std_msgs.msg import Float64
+
+    return Template(Float64(), {"data": (lambda m, v: setattr(m, "data", v), "d")})
+
+
+def float64_array(labels: tuple[str, ...]) -> Template:
+    """std_msgs/Float64MultiArray with one dimension labelled "a,b,c": one slot per label."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+    n = len(labels)
+    msg = Float64MultiArray(layout=MultiArrayLayout(dim=[MultiArrayDimension(
+        label=",".join(labels), size=n, stride=n)]), data=[0.0] * n)
+    return Template(msg, {name: (_item("data", i), "d") for i, name in enumerate(labels)})
