@@ -38,6 +38,7 @@ __all__ = ["ControllerNode", "main"]
 
 JOINT = "elbow"
 _KEEP_REFERENCES = 2000  # references held for states still to come (2 s at 1 kHz)
+_PLANT_WAIT = 1.0  # [s] wall time the first lockstep answer waits for the plant's subscription
 
 
 class ControllerNode(Node):
@@ -54,7 +55,7 @@ class ControllerNode(Node):
         self._references: dict[int, tuple] = {}  # stamp [ns] → (q_d, q̇_d, q̈_d)
         self._pending = None  # lockstep: (t_ns, q, q̇) waiting for its reference
         self._last_ns = None  # stamp of the last state answered
-        self._waiting_since = time.monotonic()
+        self._waiting_since = self._pending_since = time.monotonic()
         # The loop's messages come in and go out serialized (pam_arm_sim.wire): the same
         # bytes, a fraction of the cost; messages of another layout take the ordinary path.
         self._joint_wire, self._reference_wire = wire.joint_state(JOINT), wire.reference(JOINT)
@@ -140,6 +141,8 @@ class ControllerNode(Node):
             else:
                 return self._refuse(f"joint_states stamped {seconds(t_ns):g} s, before the last "
                                     f"answered {seconds(last):g} s")
+        if self._pending is None:
+            self._pending_since = time.monotonic()
         self._pending = (t_ns, q, qdot)
         self._try_answer()
 
@@ -173,11 +176,19 @@ class ControllerNode(Node):
     # -- the answer --------------------------------------------------------------------
 
     def _ready_for_lockstep(self) -> bool:
-        """Whether a ΔP published now reaches the plant (the node that sends the states)."""
+        """Whether a ΔP published now reaches the plant (the node that sends the states).
+
+        When the sender of the states does not subscribe ``delta_p`` (a bag replayed into the
+        controller), after a second of waiting every matched subscriber, or none, will do.
+        """
         if not self._reaches_plant:
-            plants = self.get_publishers_info_by_topic(self._state_sub.topic_name)
-            self._reaches_plant = bool(plants) and matched(
-                self, self._command_pub, (plants[0].node_namespace, plants[0].node_name))
+            senders = self.get_publishers_info_by_topic(self._state_sub.topic_name)
+            plant = (senders[0].node_namespace, senders[0].node_name) if senders else None
+            if plant is not None and matched(self, self._command_pub, plant):
+                self._reaches_plant = True
+            elif time.monotonic() - self._pending_since > _PLANT_WAIT:
+                subscribers = self.get_subscriptions_info_by_topic(self._command_pub.topic_name)
+                self._reaches_plant = self._command_pub.get_subscription_count() >= len(subscribers)
         return self._reaches_plant
 
     def _try_answer(self) -> None:

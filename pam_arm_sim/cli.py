@@ -5,6 +5,7 @@
     pam-arm simulate the closed loop offline, no ROS: metrics of one run
     pam-arm demo     the paper's four runs through the graph, recorded, and the report
     pam-arm report   the report from recorded bags
+    pam-arm params   the path of a ready-made parameter file (the paper's runs)
     pam-arm bag      info / reindex a bag
 """
 
@@ -79,7 +80,7 @@ def cmd_simulate(args) -> int:
     if scenario.plant.duration == 0:
         scenario = scenario.with_parameters({"duration": 100.0 if scenario.reference.profile == "sines" else 60.0})
     run = simulate(scenario)
-    print(json.dumps(metrics.compute(run).as_dict(), indent=2))
+    print(json.dumps(metrics.compute(run).to_dict(), indent=2))
     return 0
 
 
@@ -96,6 +97,20 @@ def cmd_report(args) -> int:
     runs = {Path(b).name: read_run(Path(b)) for b in args.bags}
     out = reproduce(Path(args.output), runs=runs, progress=print)
     print(f"report: {out}")
+    return 0
+
+
+def cmd_params(args) -> int:
+    from pam_arm_sim import scenario_files
+
+    if args.name is None:
+        print("\n".join(str(scenario_files.path(n)) for n in scenario_files.NAMES))
+        return 0
+    try:
+        print(scenario_files.path(args.name))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -157,6 +172,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("bags", nargs="+", help="bag folders of pam-arm runs")
     p.add_argument("--output", default="report", help="report folder")
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("params", help="path of a ready-made parameter file of the paper's runs")
+    p.add_argument("name", nargs="?", help="csmc_sines, sta_sines, csmc_steps or sta_steps")
+    p.set_defaults(func=cmd_params)
 
     p = sub.add_parser("bag", help="inspect or repair a bag")
     p.add_argument("action", choices=("info", "reindex"))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 from typing import Any, Callable, Iterable
 
 import rclpy
@@ -188,6 +189,18 @@ def _reason(exc: Exception, spec: Spec) -> str:
     return text
 
 
+def _drain(executor, quiet: float = 0.05, limit: float = 1.0) -> None:
+    """Handle what is still in flight (the last answer of a run, on its way to a recorder in
+    this process) until nothing has come for ``quiet`` seconds, at most ``limit``."""
+    deadline = time.monotonic() + limit
+    last = time.monotonic()
+    while time.monotonic() < deadline and time.monotonic() - last < quiet:
+        before = time.monotonic()
+        executor.spin_once(timeout_sec=quiet)
+        if time.monotonic() - before < quiet:  # something was handled
+            last = time.monotonic()
+
+
 def run(build: Callable[[rclpy.Context], list[Node]], args: list[str] | None = None) -> int:
     """The main() of a pam-arm process: init, build its nodes, spin, and always clean up.
 
@@ -218,6 +231,8 @@ def run(build: Callable[[rclpy.Context], list[Node]], args: list[str] | None = N
         # Short slices, so that Python runs the signal handler between them.
         while not stop.done() and context.ok():
             executor.spin_until_future_complete(stop, timeout_sec=0.1)
+        if stop.result() == "finished":
+            _drain(executor)
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = 2

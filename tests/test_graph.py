@@ -203,3 +203,28 @@ def test_bad_start_parameter_exits_with_one_line():
         assert done.returncode == 2, (arg, done.stderr)
         lines = [l for l in done.stderr.splitlines() if l.strip()]
         assert len(lines) == 1 and words in lines[0] and "Traceback" not in done.stderr, done.stderr
+
+
+def test_shipped_parameter_files_are_the_paper_scenarios():
+    from pam_arm_sim import scenario_files
+
+    for scenario in scenario_files.PAPER_SCENARIOS:
+        assert scenario_files.path(scenario.name).read_text() == scenario_files.render(scenario)
+    # And the nodes read them: a controller started with one has its values.
+    path = scenario_files.path("sta_steps")
+    import rclpy
+    from pam_arm_control.node import ControllerNode
+    from pam_arm_reference.node import ReferenceNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=["--ros-args", "--params-file", str(path)])
+    try:
+        controller = ControllerNode(context=ctx)
+        reference = ReferenceNode(context=ctx)
+        assert controller.params.config.law == "sta" and controller.params.config.mode == "lockstep"
+        assert reference.params.config.profile == "steps"
+        assert controller.get_parameter("use_sim_time").value is True
+        controller.destroy_node()
+        reference.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
