@@ -37,7 +37,7 @@ from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
 from pam_arm_sim import graph  # noqa: E402
 from pam_arm_sim.node import PlantNode  # noqa: E402
-from pam_arm_sim.ros import LOOP_QOS  # noqa: E402
+from pam_arm_sim.ros import LOOP_QOS, settle_garbage_collector  # noqa: E402
 
 # -- the bare floor ----------------------------------------------------------------------
 
@@ -227,6 +227,7 @@ def realtime(seconds: float, processes: bool) -> dict:
         others = graph.build(ctx, {"pam_arm_controller": {"law": "sta"}})[:-1]
         for n in others:
             ex.add_node(n)
+    settle_garbage_collector()  # as pam_arm_sim.ros.run does
     try:
         while not plant.started:
             ex.spin_once(timeout_sec=0.05)

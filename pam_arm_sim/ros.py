@@ -5,6 +5,7 @@ This is the only glue the nodes have in common; the math lives in modules withou
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 import time
@@ -24,7 +25,7 @@ from rclpy.task import Future
 from pam_arm_sim.schema import Spec, from_parameters, specs
 
 __all__ = ["LOOP_QOS", "StartupError", "ConfigParameters", "run", "stamp_to_ns",
-           "use_sim_time_by_default", "matched", "wall_timer"]
+           "use_sim_time_by_default", "matched", "wall_timer", "settle_garbage_collector"]
 
 #: The 1 kHz loop topics (joint_states, reference, delta_p, controller_state, /clock):
 #: reliable, so lockstep never loses a step, and deep enough (0.1 s at 1 kHz) that a
@@ -189,6 +190,14 @@ def _reason(exc: Exception, spec: Spec) -> str:
     return text
 
 
+def settle_garbage_collector() -> None:
+    """Collect once and freeze what exists: the cyclic collector then no longer walks the
+    hundred thousand objects of rclpy, numpy and the rest on the 1 kHz path, a pause that
+    otherwise makes a realtime step late now and then."""
+    gc.collect()
+    gc.freeze()
+
+
 def _drain(executor, quiet: float = 0.05, limit: float = 1.0) -> None:
     """Handle what is still in flight (the last answer of a run, on its way to a recorder in
     this process) until nothing has come for ``quiet`` seconds, at most ``limit``."""
@@ -228,6 +237,7 @@ def run(build: Callable[[rclpy.Context], list[Node]], args: list[str] | None = N
         executor = EventsExecutor(context=context)
         for node in nodes:
             executor.add_node(node)
+        settle_garbage_collector()
         # Short slices, so that Python runs the signal handler between them.
         while not stop.done() and context.ok():
             executor.spin_until_future_complete(stop, timeout_sec=0.1)
