@@ -37,7 +37,7 @@ from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
 from pam_arm_sim import graph  # noqa: E402
 from pam_arm_sim.node import PlantNode  # noqa: E402
-from pam_arm_sim.ros import LOOP_QOS, settle_garbage_collector  # noqa: E402
+from pam_arm_sim.ros import LOOP_QOS, settle_garbage_collector, wall_timer  # noqa: E402
 
 # -- the bare floor ----------------------------------------------------------------------
 
@@ -141,6 +141,54 @@ def bare_processes(steps: int) -> float:
         plant = BarePlant(steps, context=ctx)
         ex.add_node(plant)
         return _run_bare(ex, plant, ctx, [plant])
+    finally:
+        for p in procs:
+            p.terminate()
+            p.wait()
+
+
+class BareTicker(BarePlant):
+    """The bare plant at 1 kHz on a wall timer: publishes state k, notes when the answer for
+    it (the echoed value) comes back."""
+
+    def __init__(self, seconds: float, **kw):
+        super().__init__(int(seconds * 1000), **kw)
+        self.sent: dict[float, int] = {}
+        self.latency: list[int] = []
+
+    def kick(self):
+        self.t0 = time.perf_counter()
+        self.timer = wall_timer(self, 0.001, self.tick)
+
+    def tick(self):
+        if self.k >= self.steps:
+            self.timer.cancel()
+            self.elapsed = time.perf_counter() - self.t0
+            if not self.done.done():
+                self.done.set_result(True)
+            return
+        self.sent[float(self.k)] = time.monotonic_ns()
+        self.publish()
+        self.k += 1
+
+    def on_answer(self, m):
+        sent = self.sent.pop(m.data, None)
+        if sent is not None:
+            self.latency.append(time.monotonic_ns() - sent)
+
+
+def bare_realtime(seconds: float) -> np.ndarray:
+    """Loop latency [ms] of the bare ring at 1 kHz, reference and controller in processes."""
+    procs = [subprocess.Popen([sys.executable, "-c", BARE, role]) for role in ("reference", "controller")]
+    try:
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        ex = EventsExecutor(context=ctx)
+        plant = BareTicker(seconds, context=ctx)
+        ex.add_node(plant)
+        settle_garbage_collector()
+        _run_bare(ex, plant, ctx, [plant])
+        return np.array(plant.latency) / 1e6
     finally:
         for p in procs:
             p.terminate()
@@ -279,7 +327,7 @@ def lockstep_processes(seconds: float) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lockstep-seconds", type=float, default=10.0, help="sim time per lockstep run")
-    ap.add_argument("--realtime-seconds", type=float, default=20.0, help="length of each realtime run")
+    ap.add_argument("--realtime-seconds", type=float, default=60.0, help="length of each realtime run")
     args = ap.parse_args()
     steps = int(args.lockstep_seconds * 1000)
     import logging
@@ -298,6 +346,9 @@ def main() -> None:
     print(f"  three processes, EventsExecutor       {three:8.0f}    {three_bare:8.0f}     >= 3000")
     print()
     print("realtime, 1 kHz                 rate [Hz]  late>1ms  skipped   latency p50 / p99 / max [ms]")
+    lat = bare_realtime(args.realtime_seconds)
+    print(f"  bare ring, three processes                                  "
+          f"{np.percentile(lat, 50):.3f} / {np.percentile(lat, 99):.3f} / {lat.max():.3f}   (the floor)")
     for label, procs, target in (("one process", False, "p99 <= 0.5"), ("three processes", True, "p99 <= 1.0")):
         r = realtime(args.realtime_seconds, procs)
         print(f"  {label:16s}            {r['rate']:8.2f}   {r['late']:7.2%}  {r['skipped']:6d}    "

@@ -276,6 +276,13 @@ def main() -> None:
         total_rec = sum(r.topics[t].message_count for t in LOOP_TOPICS if t in r.topics)
         if published:
             print(f"{'all five':<20}{total_pub:>10}{total_rec:>10}   lost: {total_pub - total_rec}")
+        # Each loop topic has one publisher here; more means a stray process on this domain
+        # (one that did not claim it), whose messages the figures above then include.
+        crowded = [t for t in LOOP_TOPICS
+                   if t in r.topics and len(r.topics[t].offered_qos_profiles) > 1]
+        if crowded:
+            print(f"WARNING: other publishers on {', '.join(crowded)} (domain {DOMAIN}): "
+                  f"the figures are not this benchmark's alone")
         print(f"\nrecorder CPU: {cpu:.1f} s over {wall:.1f} s = {100 * cpu / wall:.1f} % of "
               f"one core ({os.cpu_count()} cores)")
         print(f"bag: {size / 1e6:.2f} MB for {duration:.1f} s of messages = "

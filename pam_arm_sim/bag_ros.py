@@ -1,5 +1,5 @@
-"""The rclpy side of bags: QoS between rclpy and :class:`pam_arm_sim.bag.Qos`, rosbag2's QoS
-adaptation rules, message classes by type name, parameter values.
+"""The rclpy side of bags: QoS between rclpy and :class:`pam_arm_sim.bag_metadata.Qos`,
+rosbag2's QoS adaptation rules, message classes by type name, parameter values.
 
 The recorder and the replay node share these; :mod:`pam_arm_sim.bag` stays free of ROS.
 """
@@ -13,7 +13,7 @@ from rclpy.duration import Duration
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
 
-from pam_arm_sim.bag import INFINITE, Qos
+from pam_arm_sim.bag_metadata import INFINITE, Qos
 
 __all__ = ["qos_from_profile", "profile_from_qos", "adapt_request_to_offers",
            "adapt_offer_to_recorded_offers", "message_class", "DEFAULT_DEPTH"]

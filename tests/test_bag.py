@@ -226,6 +226,36 @@ def test_chunks_close_every_second_of_data(tmp_path):
     assert all(c.message_end_time - c.message_start_time <= 10**9 for c in chunks)
 
 
+def test_chunks_close_by_size_too_and_stay_within_a_second(tmp_path):
+    write_run(tmp_path / "run", 3500, chunk_size=16 * 1024).close()
+    with open(tmp_path / "run/run_0.mcap", "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) > 10
+    # the library closes a chunk once it has passed chunk_size: by one message at most
+    assert all(c.uncompressed_size <= 16 * 1024 + 200 for c in chunks)
+    assert all(c.message_end_time - c.message_start_time <= 10**9 for c in chunks)
+
+
+def test_a_channel_is_written_with_its_first_message_and_the_qos_known_then(tmp_path):
+    w = BagWriter(tmp_path / "b")
+    w.add_topic("/early", FLOAT64)  # subscribed before any publisher: no offers yet
+    w.add_topic("/late", FLOAT64)
+    assert w.update_topic("/early", offered_qos_profiles=[OFFERED], type_description_hash="h")
+    w.write("/early", cdr_float64(1.0), 1)
+    assert not w.update_topic("/early", offered_qos_profiles=[])  # in the file: frozen
+    w.flush()
+    w.write("/late", cdr_float64(2.0), 2)
+    w.close()
+    with open(tmp_path / "b/b_0.mcap", "rb") as f:
+        chunks = [breakup_chunk(r) for r in StreamReader(f, emit_chunks=True).records
+                  if isinstance(r, Chunk)]
+    kinds = [[type(r).__name__ for r in chunk] for chunk in chunks]
+    assert kinds == [["Schema", "Channel", "Message"], ["Channel", "Message"]]
+    early = chunks[0][1]
+    assert early.topic == "/early" and early.metadata["topic_type_hash"] == "h"
+    assert yaml.safe_load(early.metadata["offered_qos_profiles"])[0]["history"] == "unknown"
+
+
 def test_never_writes_over_an_existing_folder(tmp_path):
     folder = tmp_path / "taken"
     folder.mkdir()
@@ -325,10 +355,12 @@ def crashed_bag(folder: Path) -> tuple[int, bytes]:
     w.flush()
     for k in range(600, 700):  # in the open chunk: lost with the process
         w.write("/delta_p", cdr_float64(0.5 * k), k * 10**6, k * 10**6, k + 1)
-    w._mcap.abandon()
     path = folder / f"{folder.name}_0.mcap"
-    with open(path, "ab") as f:
-        f.write(b"\x06" + struct.pack("<Q", 5000) + b"\x00" * 100)  # a chunk cut off
+    left = path.read_bytes()  # what the OS has of the file when the process dies now
+    w.close()
+    for p in folder.iterdir():
+        p.unlink()
+    path.write_bytes(left + b"\x06" + struct.pack("<Q", 5000) + b"\x00" * 100)  # a chunk cut off
     return 1200, path.read_bytes()
 
 

@@ -350,8 +350,10 @@ def test_replay_into_a_live_lockstep_controller_gives_the_recorded_delta_p(
         for k, v in scenario.parameters()["pam_arm_controller"].items()])
     answers: list[float] = []
     # A lockstep controller answers only once its ΔP reaches the node that sends the states
-    # (the plant). Here the replay sends them: the probe takes the replay's node name, so that
-    # the controller sees "the plant" listening, as it would in a real run.
+    # (the plant). A sender that does not listen (the replay) is given up on after 1 s of
+    # waiting, but the states that come meanwhile replace the one waiting: only the last is
+    # answered. So the probe takes the replay's node name (the controller sees "the plant"
+    # listening, as in a real run), and the replay starts paused until the controller knows it.
     probe = Node("replayed_plant", context=context)
     sub = probe.create_subscription(Float64, "delta_p", lambda m: answers.append(m.data), DEEP)
     executor.add_node(controller)
