@@ -52,6 +52,8 @@ class ControllerNode(Node):
         self.controller = SlidingModeController(preset(cfg.model), make_law(cfg), cfg.surface_slope)
         self.rejected = 0  #: input messages refused so far
         self.answered = 0  #: states answered so far
+        self._refused_said: dict[str, float] = {}  # kind of refusal → when last said (wall)
+        self._stale_since = None  # stamp [ns] of the first state answered with a stale reference
         self._references: dict[int, tuple] = {}  # stamp [ns] → (q_d, q̇_d, q̈_d)
         self._pending = None  # lockstep: (t_ns, q, q̇) waiting for its reference
         self._last_ns = None  # stamp of the last state answered
@@ -99,10 +101,14 @@ class ControllerNode(Node):
 
     # -- input -------------------------------------------------------------------------
 
-    def _refuse(self, what: str) -> None:
+    def _refuse(self, kind: str, what: str) -> None:
+        """Count a refused input and say why, at most once a second for each ``kind`` of
+        fault, so that a flood of one kind hides no other."""
         self.rejected += 1
-        self.get_logger().warn(f"ignored {what}; {self.rejected} refused so far",
-                               throttle_duration_sec=1.0)
+        now = time.monotonic()
+        if now - self._refused_said.get(kind, -math.inf) >= 1.0:
+            self._refused_said[kind] = now
+            self.get_logger().warn(f"ignored {what}; {self.rejected} refused so far")
 
     def _on_joint_state_data(self, data: bytes) -> None:
         fast = self._joint_wire.read(data)  # (sec, nanosec, q, q̇, τ) of our one-joint layout
@@ -120,16 +126,17 @@ class ControllerNode(Node):
         try:
             i = msg.name.index(JOINT)
         except ValueError:
-            return self._refuse(f"joint_states without joint '{JOINT}' (names {list(msg.name)})")
+            return self._refuse("state joint", f"joint_states without joint '{JOINT}' "
+                                f"(names {list(msg.name)})")
         if len(msg.position) <= i or len(msg.velocity) <= i:
-            return self._refuse("joint_states with position or velocity missing for "
-                                f"'{JOINT}' ({len(msg.position)} positions, "
+            return self._refuse("state arrays", "joint_states with position or velocity "
+                                f"missing for '{JOINT}' ({len(msg.position)} positions, "
                                 f"{len(msg.velocity)} velocities)")
         self._take_state(stamp_to_ns(msg.header.stamp), msg.position[i], msg.velocity[i])
 
     def _take_state(self, t_ns: int, q: float, qdot: float) -> None:
         if not (math.isfinite(q) and math.isfinite(qdot)):
-            return self._refuse(f"joint_states with q = {q!r}, q̇ = {qdot!r}")
+            return self._refuse("state value", f"joint_states with q = {q!r}, q̇ = {qdot!r}")
         last = self._last_ns
         if last is not None and t_ns <= last:
             if t_ns == last:
@@ -139,8 +146,8 @@ class ControllerNode(Node):
                                        "run; controller reset")
                 self._new_run(t_ns)
             else:
-                return self._refuse(f"joint_states stamped {seconds(t_ns):g} s, before the last "
-                                    f"answered {seconds(last):g} s")
+                return self._refuse("state stamp", f"joint_states stamped {seconds(t_ns):g} s, "
+                                    f"before the last answered {seconds(last):g} s")
         if self._pending is None:
             self._pending_since = time.monotonic()
         self._pending = (t_ns, q, qdot)
@@ -150,13 +157,13 @@ class ControllerNode(Node):
         try:
             j = list(msg.joint_names).index(JOINT)
         except ValueError:
-            return self._refuse(f"reference without joint '{JOINT}' "
+            return self._refuse("reference joint", f"reference without joint '{JOINT}' "
                                 f"(joint_names {list(msg.joint_names)})")
         if not msg.points:
-            return self._refuse("reference with no points")
+            return self._refuse("reference points", "reference with no points")
         point = msg.points[0]
         if len(point.positions) <= j:
-            return self._refuse(f"reference with no position for '{JOINT}'")
+            return self._refuse("reference arrays", f"reference with no position for '{JOINT}'")
         # Velocities and accelerations may be left out by a hand-made reference: then 0.
         values = (point.positions[j],
                   point.velocities[j] if len(point.velocities) > j else 0.0,
@@ -165,7 +172,7 @@ class ControllerNode(Node):
 
     def _take_reference(self, t_ns: int, values: tuple) -> None:
         if not all(math.isfinite(v) for v in values):
-            return self._refuse(f"reference with non-finite values {values}")
+            return self._refuse("reference value", f"reference with non-finite values {values}")
         refs = self._references
         refs[t_ns] = values
         if len(refs) > _KEEP_REFERENCES:
@@ -213,6 +220,13 @@ class ControllerNode(Node):
             self.get_logger().warn(f"reference is stale: the newest is {age:.3f} s old; "
                                    "holding it (is the reference node running?)",
                                    throttle_duration_sec=1.0)
+            if self._stale_since is None:
+                self._stale_since = t_ns
+        elif self._stale_since is not None:
+            held = seconds(t_ns - self._stale_since)
+            self.get_logger().info(f"reference fresh again (held stale for {held:g} s)",
+                                   throttle_duration_sec=1.0)
+            self._stale_since = None
         dt = seconds(t_ns - self._last_ns) if self._last_ns is not None else 0.0
         c = self.controller
         e, e_dot, s, u_eq, u_sw, dp = c.update(q, qdot, ref[0], ref[1], ref[2], dt)

@@ -34,6 +34,7 @@ __all__ = ["PlantNode", "main"]
 JOINT = "elbow"
 _CATCH_UP = 100  # steps; a realtime tick later than this skips ahead instead of bursting
 _STALL = 1.0  # s of wall time; a lockstep wait this long is a lost peer, not a slow one
+_LATE_NS = 1_000_000  # a realtime state published this long after its wall deadline is late
 
 
 class PlantNode(Node):
@@ -49,6 +50,7 @@ class PlantNode(Node):
         self.started = False
         self._ready_checks = 0
         self.skipped = 0  #: realtime steps skipped after a very late tick
+        self.late = 0  #: realtime states published > 1 ms after their deadline t0 + k·dt
         self.safe = False  #: in the safe state (no ΔP for ``command_timeout``)
         self._last_command_k = 0  # step at which the last good ΔP arrived
         self._latest = 0.0  # realtime: the ΔP held until the next one arrives
@@ -122,7 +124,10 @@ class PlantNode(Node):
     def _done(self) -> bool:
         steps = self._steps
         if steps and self.plant.k >= steps and not self.finished.done():
-            self.get_logger().info(f"done: {self.plant.t:g} s of sim time in {self.plant.k} steps")
+            late = (f"; {self.late} states published > 1 ms late, {self.skipped} steps skipped"
+                    if self._tick is not None else "")
+            self.get_logger().info(f"done: {self.plant.t:g} s of sim time in {self.plant.k} steps"
+                                   + late)
             if self._tick is not None:
                 self._tick.cancel()
             self.finished.set_result(self.plant.k)
@@ -159,7 +164,8 @@ class PlantNode(Node):
     def _on_tick(self) -> None:
         plant = self.plant
         cfg = self.params.config
-        due = (time.monotonic_ns() - self._t0) // plant.dt_ns
+        now = time.monotonic_ns()
+        due = (now - self._t0) // plant.dt_ns
         behind = due - plant.k
         if behind > _CATCH_UP:
             # Far too late (the machine stalled): skip ahead rather than race through the
@@ -182,6 +188,8 @@ class PlantNode(Node):
                 plant.step(self._latest)
             if self._done():
                 return
+            if now - self._t0 - plant.k * plant.dt_ns > _LATE_NS:
+                self.late += 1
             self._publish_state()
 
     def _on_progress(self) -> None:
@@ -193,6 +201,7 @@ class PlantNode(Node):
         cfg = self.params.config
         total = f" of {cfg.duration:g}" if cfg.duration else ""
         extra = f", {self.skipped} skipped" if self.skipped else ""
+        extra += f", {self.late} late > 1 ms" if self.late else ""
         extra += ", SAFE STATE" if self.safe else ""
         self.get_logger().info(f"t = {self.plant.t:.1f}{total} s, {rate:.0f} steps/s "
                                f"({rate * cfg.dt:.1f}x real time){extra}")

@@ -836,7 +836,7 @@ def _clean(value):
 def reproduce(output: Path, runs: dict[str, Run] | None = None,
               progress: Progress | None = None, *, monte_carlo_runs: int = MONTE_CARLO_RUNS,
               seed: int = 0, extras: bool = True, draw: bool = True,
-              monte_carlo_duration: float | None = None) -> Path:
+              monte_carlo_duration: float | None = None, delays=True) -> Path:
     """Reproduce section 4 of the paper and write the report folder ``output``.
 
     Parameters
@@ -859,6 +859,8 @@ def reproduce(output: Path, runs: dict[str, Run] | None = None,
         Write the figures.
     monte_carlo_duration : float, optional
         Length of each Monte Carlo run [s]; by default the sines' 100 s.
+    delays : bool or pam_arm_sim.delay_study.DelayStudy
+        Add the section on a transport delay of ΔP (about 20 s of runs), or take it made.
 
     Returns
     -------
@@ -875,6 +877,16 @@ def reproduce(output: Path, runs: dict[str, Run] | None = None,
     if draw:
         progress("drawing the figures")
         pictures = figures(st, output)
+    # -- the delay study (issue 5): a section of its own, see pam_arm_sim.delay_study --
+    delay_lines, delay_document = [], None
+    if delays:
+        from pam_arm_sim import delay_study
+
+        undelayed = {n: r for n, r in st.runs.items() if st.sources.get(n) == "simulated"}
+        delay = delays if isinstance(delays, delay_study.DelayStudy) else delay_study.study(
+            progress=progress, given=undelayed)
+        picture = delay_study.figure(delay, output).name if draw else None
+        delay_lines, delay_document = delay_study.markdown(delay, picture), delay.to_dict()
     wall = time.perf_counter() - start
     document = {
         "scenarios": {name: {"source": st.sources[name], "metrics": m.to_dict(),
@@ -889,9 +901,11 @@ def reproduce(output: Path, runs: dict[str, Run] | None = None,
         "claims": [asdict(c) for c in found],
         "wall_time": wall,
     }
+    if delay_document is not None:
+        document["delay_study"] = delay_document
     (output / "metrics.json").write_text(json.dumps(_clean(document), indent=2,
                                                     ensure_ascii=False) + "\n")
     report = output / "report.md"
-    report.write_text(_markdown(st, found, pictures, wall))
+    report.write_text(_markdown(st, found, pictures, wall) + "\n".join(delay_lines))
     progress(f"report written to {report} in {wall:.0f} s")
     return report

@@ -22,7 +22,7 @@ def folder(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     lines = []
     path = report.reproduce(out, runs=paper_runs(), progress=lines.append, monte_carlo_runs=3,
-                            monte_carlo_duration=2.0)
+                            monte_carlo_duration=2.0, delays=False)  # delays: test_delay.py
     assert path == out / "report.md"
     assert lines and all(isinstance(line, str) for line in lines)
     return out
