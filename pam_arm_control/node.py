@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -55,7 +56,9 @@ class ControllerNode(Node):
         self._refused_said: dict[str, float] = {}  # kind of refusal → when last said (wall)
         self._stale_since = None  # stamp [ns] of the first state answered with a stale reference
         self._references: dict[int, tuple] = {}  # stamp [ns] → (q_d, q̇_d, q̈_d)
-        self._pending = None  # lockstep: (t_ns, q, q̇) waiting for its reference
+        # States to answer, oldest first: (t_ns, q, q̇). Lockstep answers every one, in order,
+        # once its reference is there (a replayed bag streams them in); realtime only the newest.
+        self._pending: deque = deque()
         self._last_ns = None  # stamp of the last state answered
         self._waiting_since = self._pending_since = time.monotonic()
         # The loop's messages come in and go out serialized (pam_arm_sim.wire): the same
@@ -70,7 +73,7 @@ class ControllerNode(Node):
                                                        self._on_reference_data, LOOP_QOS, raw=True)
         wall_timer(self, 0.5, self._on_watch)
         self._reaches_plant = False  # lockstep: the first ΔP waits until it will reach the plant
-        wall_timer(self, 0.01, lambda: self._pending is not None and self._try_answer())
+        wall_timer(self, 0.01, lambda: self._pending and self._try_answer())
         self.get_logger().info(f"{cfg.mode}, law {cfg.law}, λ = {cfg.surface_slope:g}, "
                                f"nominal model {cfg.model}")
         self._check_eq30()
@@ -137,20 +140,27 @@ class ControllerNode(Node):
     def _take_state(self, t_ns: int, q: float, qdot: float) -> None:
         if not (math.isfinite(q) and math.isfinite(qdot)):
             return self._refuse("state value", f"joint_states with q = {q!r}, q̇ = {qdot!r}")
-        last = self._last_ns
-        if last is not None and t_ns <= last:
-            if t_ns == last:
-                return  # the plant sent a state again after a wait: answered already
+        pending = self._pending
+        newest = pending[-1][0] if pending else self._last_ns
+        if newest is not None and t_ns <= newest:
+            if t_ns == self._last_ns or any(p[0] == t_ns for p in pending):
+                return  # the plant sent a state again after a wait: held or answered already
             if t_ns == 0:
-                self.get_logger().info(f"a state at t = 0 after t = {seconds(last):g} s: a new "
-                                       "run; controller reset")
+                self.get_logger().info(f"a state at t = 0 after t = {seconds(newest):g} s: a "
+                                       "new run; controller reset")
                 self._new_run(t_ns)
             else:
                 return self._refuse("state stamp", f"joint_states stamped {seconds(t_ns):g} s, "
-                                    f"before the last answered {seconds(last):g} s")
-        if self._pending is None:
+                                    f"before the newest {seconds(newest):g} s")
+        if not pending:
             self._pending_since = time.monotonic()
-        self._pending = (t_ns, q, qdot)
+        elif self.params.config.mode != "lockstep":
+            pending.clear()  # realtime: a newer state makes an unanswered one moot
+        elif len(pending) >= _KEEP_REFERENCES:
+            self._refuse("state backlog", f"more than {_KEEP_REFERENCES} states waiting for "
+                         "their references: dropped the oldest")
+            pending.popleft()
+        pending.append((t_ns, q, qdot))
         self._try_answer()
 
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -177,7 +187,7 @@ class ControllerNode(Node):
         refs[t_ns] = values
         if len(refs) > _KEEP_REFERENCES:
             del refs[next(iter(refs))]
-        if self._pending is not None:
+        if self._pending:
             self._try_answer()
 
     # -- the answer --------------------------------------------------------------------
@@ -199,22 +209,27 @@ class ControllerNode(Node):
         return self._reaches_plant
 
     def _try_answer(self) -> None:
-        t_ns, q, qdot = self._pending
-        refs = self._references
-        ref = refs.get(t_ns)
-        ref_ns = t_ns
         lockstep = self.params.config.mode == "lockstep"
         if lockstep and not self._ready_for_lockstep():
             return  # the timer tries again
-        if ref is None:
-            if lockstep:
-                return  # wait for the reference stamped t_k
-            older = [s for s in refs if s <= t_ns]
-            if not older:
-                return
-            ref_ns = max(older)
-            ref = refs[ref_ns]
-        self._pending = None
+        pending, refs = self._pending, self._references
+        while pending:
+            t_ns, q, qdot = pending[0]
+            ref_ns = t_ns
+            ref = refs.get(t_ns)
+            if ref is None:
+                if lockstep:
+                    return  # wait for the reference stamped t_k
+                older = [s for s in refs if s <= t_ns]
+                if not older:
+                    return
+                ref_ns = max(older)
+                ref = refs[ref_ns]
+            pending.popleft()
+            self._answer(t_ns, q, qdot, ref_ns, ref)
+
+    def _answer(self, t_ns: int, q: float, qdot: float, ref_ns: int, ref: tuple) -> None:
+        refs = self._references
         age = seconds(t_ns - ref_ns)
         if age > self.params.config.reference_timeout:
             self.get_logger().warn(f"reference is stale: the newest is {age:.3f} s old; "
@@ -231,7 +246,7 @@ class ControllerNode(Node):
         c = self.controller
         e, e_dot, s, u_eq, u_sw, dp = c.update(q, qdot, ref[0], ref[1], ref[2], dt)
         self._last_ns = t_ns
-        self._waiting_since = time.monotonic()
+        self._waiting_since = self._pending_since = time.monotonic()
         for stamp in [s_ for s_ in refs if s_ < ref_ns]:
             del refs[stamp]
         if not math.isfinite(dp):
@@ -246,17 +261,18 @@ class ControllerNode(Node):
 
     def _new_run(self, t_ns: int) -> None:
         self.controller.reset()
+        self._pending.clear()
         self._reaches_plant = False
         self._references = {k: v for k, v in self._references.items() if k <= t_ns}
         self._last_ns = None
 
     def _on_watch(self) -> None:
-        if self._pending is None or self.params.config.mode != "lockstep":
+        if not self._pending or self.params.config.mode != "lockstep":
             return
         waited = time.monotonic() - self._waiting_since
         if waited > 1.0:
             self.get_logger().warn(
-                f"lockstep: the state at t = {seconds(self._pending[0]):g} s waits for its "
+                f"lockstep: the state at t = {seconds(self._pending[0][0]):g} s waits for its "
                 f"reference ({self.count_publishers(self._reference_sub.topic_name)} publisher(s))",
                 throttle_duration_sec=2.0)
 

@@ -15,6 +15,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rcl
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -140,6 +141,13 @@ class ConfigParameters:
             self.config = from_parameters(config_cls, self._values(self._specs))
         except ValueError as exc:
             raise StartupError(f"{node.get_name()}: parameter {exc}") from None
+        unknown = sorted(n for n in getattr(node, "_parameter_overrides", {})
+                         if not node.has_parameter(n) and not n.startswith("qos_overrides."))
+        if unknown:
+            # rclpy drops values for undeclared names silently: a misspelt gain would run
+            # with its default unnoticed.
+            node.get_logger().warn(f"ignored unknown parameter(s) {', '.join(unknown)}; this "
+                                   f"node has {', '.join(self._specs)}")
         node.add_pre_set_parameters_callback(self._coerce)
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
@@ -219,7 +227,12 @@ def run(build: Callable[[rclpy.Context], list[Node]], args: list[str] | None = N
     recorder then writes a valid bag. A :class:`StartupError` prints one line and returns 2.
     """
     context = rclpy.Context()
-    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    except _rcl.RCLError as exc:  # e.g. a --params-file that is missing or not YAML
+        text = str(exc).split(", at /")[0].removeprefix("failed to initialize rcl: ")
+        print(f"error: {text}", file=sys.stderr)
+        return 2
     stop = Future()
 
     def on_signal(signum, frame):

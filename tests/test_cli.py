@@ -77,4 +77,5 @@ def test_nodes_start_in_any_order(context, executor):
             p.wait(timeout=20)
     run = simulate(Scenario().with_parameters(plant={"duration": 2.0}))
     q = np.array([s[1] for s in probe.states])
+    assert not probe.repeats_differ
     assert len(q) == 2000 and np.max(np.abs(q - run.q)) <= 1e-9

@@ -564,7 +564,7 @@ def test_bad_inputs_to_the_controller_ignored_with_reasons_counted_nothing_appli
         (_state(t2, ["elbow"], [], []), "position or velocity missing", True),
         (_state(t2, ["elbow"], [math.nan], [0.0]), "q = nan", True),
         (_state(t2, ["elbow"], [1.0], [math.inf]), "q̇ = inf", False),
-        (_state(5 * DT_NS, ["elbow"], [1.0], [0.0]), "before the last answered", True),
+        (_state(5 * DT_NS, ["elbow"], [1.0], [0.0]), "before the newest", True),
     ]
     bad_refs = [
         (_reference(t2, points=()), "reference with no points", True),
@@ -752,9 +752,6 @@ def test_bad_yaml_as_a_process_exits_non_zero_with_one_line(tmp_path):
         assert all(w in lines[0] for w in words), lines[0]
 
 
-@pytest.mark.xfail(strict=True, reason="pam_arm_sim/ros.py run(): rclpy.init raises RCLError "
-                   "for a params file that is missing or not YAML; the node ends with a "
-                   "traceback and code 1 (fix: catch it around rclpy.init, print one line)")
 def test_unreadable_params_file_ends_the_node_with_one_line(tmp_path, capfd):
     from pam_arm_control.node import main
 
@@ -763,8 +760,20 @@ def test_unreadable_params_file_ends_the_node_with_one_line(tmp_path, capfd):
     for path in (broken, tmp_path / "missing.yaml"):
         try:
             code = main(["--ros-args", "--params-file", str(path)])
-        except Exception as exc:  # noqa: BLE001  (what happens today: the exception escapes)
+        except Exception as exc:  # noqa: BLE001  (an exception escaping main() is the failure)
             pytest.fail(f"{path.name}: {type(exc).__name__} escaped main(): {exc}")
         out, err = capfd.readouterr()
         ours = [line for line in err.splitlines() if line.startswith("error: ")]
         assert code == 2 and len(ours) == 1 and path.name in ours[0]
+
+
+def test_a_misspelt_parameter_is_named_not_silently_dropped(context, executor):
+    probe = Probe(context)
+    executor.add_node(probe)
+    assert spin_until(executor, lambda: probe.count_publishers("/rosout") >= 1, timeout=10)
+    controller = ControllerNode(context=context, parameter_overrides=params(
+        sta__gian=3.0, law="sta"))
+    executor.add_node(controller)
+    assert spin_until(executor, lambda: probe.said("pam_arm_controller", "ignored unknown",
+                                                   "sta.gian"), timeout=10)
+    assert controller.params.config.sta_gain == 2.0  # the default: the typo changed nothing

@@ -25,11 +25,18 @@ COL = {name: i for i, name in enumerate(STATE_FIELDS)}
 
 
 class Probe(Node):
-    """Collects what the graph publishes: q per state, the controller's state per answer."""
+    """Collects what the graph publishes: each state once (q per stamp), the controller's
+    state per answer.
+
+    A lockstep plant that waited more than a second (a loaded machine) sends the pending state
+    again; such a repeat must be the very same state, which ``repeats_differ`` records.
+    """
 
     def __init__(self, context, namespace: str | None = None):
         super().__init__("probe", context=context, namespace=namespace)
         self.states: list[tuple[int, float, float]] = []
+        self.repeats_differ: list[int] = []
+        self._seen: dict[int, tuple] = {}
         self.answers: list[list[float]] = []
         self.create_subscription(JointState, "joint_states", self._on_state, LOOP_QOS)
         self.create_subscription(Float64MultiArray, "controller_state",
@@ -37,7 +44,13 @@ class Probe(Node):
 
     def _on_state(self, msg):
         t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self.states.append((t, msg.position[0], msg.velocity[0]))
+        state = (t, msg.position[0], msg.velocity[0])
+        if t in self._seen:
+            if self._seen[t] != state:
+                self.repeats_differ.append(t)
+            return
+        self._seen[t] = state
+        self.states.append(state)
 
 
 def lockstep(law: str, duration: float, **extra) -> dict:
@@ -69,6 +82,7 @@ def test_lockstep_in_one_process_equals_offline(context, executor, law):
     plant, probe, _ = run_in_process(context, executor, lockstep(law, 10.0))
     run = offline(law, 10.0)
     q = np.array([s[1] for s in probe.states])
+    assert not probe.repeats_differ
     assert len(q) == len(run.q) == 10_000
     assert np.max(np.abs(q - run.q)) <= 1e-9
     dp = np.array([a[COL["delta_p"]] for a in probe.answers])
@@ -92,6 +106,7 @@ def test_lockstep_as_three_processes_equals_offline(context, executor):
             p.wait(timeout=20)
     run = offline("sta", duration)
     q = np.array([s[1] for s in probe.states])
+    assert not probe.repeats_differ
     assert [s[0] for s in probe.states] == [round(t * 1e9) for t in run.t]
     assert np.max(np.abs(q - run.q)) <= 1e-9
 
@@ -174,6 +189,7 @@ def test_two_arms_in_namespaces_do_not_cross_talk(context, executor):
         spin_until(executor, lambda: len(probe.states) >= 2000, timeout=5)
         run = offline(law, 2.0)
         q = np.array([s[1] for s in probe.states])
+        assert not probe.repeats_differ, ns
         assert len(q) == 2000, ns
         assert np.max(np.abs(q - run.q)) <= 1e-9, ns
 

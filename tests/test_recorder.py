@@ -23,7 +23,6 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
-from std_srvs.srv import Trigger
 
 from pam_arm_sim import bag
 from pam_arm_sim.bag import BagReader, BagWriter
@@ -349,31 +348,17 @@ def test_replay_into_a_live_lockstep_controller_gives_the_recorded_delta_p(
         Parameter(k, value=list(v) if isinstance(v, tuple) else v)
         for k, v in scenario.parameters()["pam_arm_controller"].items()])
     answers: list[float] = []
-    # A lockstep controller answers only once its ΔP reaches the node that sends the states
-    # (the plant). A sender that does not listen (the replay) is given up on after 1 s of
-    # waiting, but the states that come meanwhile replace the one waiting: only the last is
-    # answered. So the probe takes the replay's node name (the controller sees "the plant"
-    # listening, as in a real run), and the replay starts paused until the controller knows it.
-    probe = Node("replayed_plant", context=context)
+    probe = Node("probe", context=context)
     sub = probe.create_subscription(Float64, "delta_p", lambda m: answers.append(m.data), DEEP)
     executor.add_node(controller)
     executor.add_node(probe)
-    # the replay sends each state once: the controller's ΔP must reach the probe from the first
     assert spin_until(executor, lambda: sub.get_publisher_count() >= 1)
-    # Half speed: a loaded machine (CI, parallel runs) must not make the controller's 0.1 s
-    # input queues overflow, which would lose states (the test is about the values).
+    # The replay is no plant: it does not listen to delta_p, so the lockstep controller holds
+    # the states it sends, in order, and answers them all once it has given up waiting for a
+    # plant (1 s). Half speed: a loaded machine must not overflow the 0.1 s input queues.
     proc = run_replay([str(tmp_path / "run"), "--topics", "joint_states", "reference", "/clock",
-                       "--start-paused", "--rate", "0.5",
-                       "--ros-args", "-r", "__node:=replayed_plant"])
+                       "--wait-for-subscribers", "--rate", "0.5"])
     try:
-        # Each state is sent once: play only when the controller knows who sends them.
-        assert spin_until(executor, lambda: any(
-            i.node_name == "replayed_plant"
-            for i in controller.get_publishers_info_by_topic("/joint_states")))
-        resume = probe.create_client(Trigger, "/replayed_plant/resume")
-        assert spin_until(executor, resume.service_is_ready)
-        done = resume.call_async(Trigger.Request())
-        assert spin_until(executor, done.done) and done.result().success
         assert spin_until(executor, lambda: len(answers) >= 300), f"{len(answers)} answers"
         _, err = proc.communicate(timeout=30)
     finally:
