@@ -249,7 +249,7 @@ class TimedPlant(PlantNode):
         now = time.monotonic_ns()
         super()._publish_state()
         self.sent[self.plant.k] = now
-        if self._tick is not None:
+        if not self._lockstep:
             self.lateness.append(now - (self._t0 + self.plant.k * self.plant.dt_ns))
 
     def _on_answer(self, msg):

@@ -3,8 +3,9 @@
 Publishes ``/clock`` and ``joint_states`` (joint ``elbow``: q, q̇, τ) for every step t_k and
 subscribes ``delta_p``. Two modes (parameter ``mode``):
 
-* ``realtime``: a 1 kHz wall-clock schedule on the dt grid (late ticks catch up, so it never
-  drifts); the latest ΔP is held; no ΔP for ``command_timeout`` → safe state ΔP = 0.
+* ``realtime``: a thread of its own wakes at each step's wall-clock deadline on the dt grid
+  (a late wake-up catches up, so it never drifts); the latest ΔP is held; no ΔP for
+  ``command_timeout`` → safe state ΔP = 0.
 * ``lockstep``: publish the state for t_k, advance when the ΔP answering it arrives. While it
   waits longer than ``command_timeout`` (wall time) it says for which peer and publishes the
   pending state again, so a restarted controller or reference picks the run up where it
@@ -16,6 +17,7 @@ reference (a ``reference`` publisher) are on the graph.
 
 from __future__ import annotations
 
+import threading
 import time
 
 from rclpy.node import Node
@@ -66,7 +68,8 @@ class PlantNode(Node):
         self._waiting_since = time.monotonic()
         self._t0 = 0  # monotonic ns of step 0 (realtime)
         self._watch = wall_timer(self, min(cfg.command_timeout, 0.05), self._on_watch)
-        self._tick = None
+        self._pacer: threading.Thread | None = None  # realtime: steps at the wall deadlines
+        self._stop_pacing = threading.Event()
         self._progress = (time.monotonic(), 0)  # wall time and step of the last progress line
         wall_timer(self, 2.0, self._on_progress)
         self.get_logger().info(
@@ -119,17 +122,19 @@ class PlantNode(Node):
         else:
             self._t0 = time.monotonic_ns()
             self._publish_state()
-            self._tick = wall_timer(self, cfg.dt, self._on_tick)
+            # Not an executor timer: it wakes a period after its last call, so it drifts and
+            # then bursts to catch up; a thread sleeping to each deadline publishes on time.
+            self._pacer = threading.Thread(target=self._pace, name="pam_arm_sim realtime",
+                                           daemon=True)
+            self._pacer.start()
 
     def _done(self) -> bool:
         steps = self._steps
         if steps and self.plant.k >= steps and not self.finished.done():
             late = (f"; {self.late} states published > 1 ms late, {self.skipped} steps skipped"
-                    if self._tick is not None else "")
+                    if not self._lockstep else "")
             self.get_logger().info(f"done: {self.plant.t:g} s of sim time in {self.plant.k} steps"
                                    + late)
-            if self._tick is not None:
-                self._tick.cancel()
             self.finished.set_result(self.plant.k)
         return self.finished.done()
 
@@ -160,6 +165,20 @@ class PlantNode(Node):
             self._waiting_since = time.monotonic()
             if not self._done():
                 self._publish_state()
+
+    def _pace(self) -> None:
+        dt_ns = self.plant.dt_ns
+        while not (self._stop_pacing.is_set() or self.finished.done()):
+            remaining = self._t0 + (self.plant.k + 1) * dt_ns - time.monotonic_ns()
+            if remaining > 0 and self._stop_pacing.wait(remaining / 1e9):
+                return
+            self._on_tick()
+
+    def destroy_node(self) -> None:
+        self._stop_pacing.set()
+        if self._pacer is not None and self._pacer is not threading.current_thread():
+            self._pacer.join()
+        super().destroy_node()
 
     def _on_tick(self) -> None:
         plant = self.plant

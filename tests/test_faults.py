@@ -345,8 +345,8 @@ def test_controller_killed_lockstep_plant_waits_names_it_and_resumes_exactly(
 
 
 def test_realtime_plant_stalled_counts_late_states_then_skips(context, executor):
-    # The fault is the machine stalling the plant's process: here the test simply does not
-    # spin for a while (that wait is the stimulus, not a synchronisation).
+    # The fault is the machine stalling the plant's stepping thread: one step is made to take
+    # `stall` seconds (that wait is the stimulus, not a synchronisation).
     plant = PlantNode(context=context, parameter_overrides=params(mode="realtime",
                                                                   command_timeout=10.0))
     probe = Probe(context)
@@ -354,10 +354,19 @@ def test_realtime_plant_stalled_counts_late_states_then_skips(context, executor)
               ReferenceNode(context=context)):
         executor.add_node(n)
     assert spin_until(executor, lambda: plant.plant.k > 200, timeout=30)
+    step = plant.plant.step
     for stall, what in ((0.03, "late"), (0.3, "skipped")):
         late, skipped, k = plant.late, plant.skipped, plant.plant.k
-        time.sleep(stall)
-        assert spin_until(executor, lambda: plant.plant.k > k + 50, timeout=10)
+        stalls = [stall]
+
+        def stalled_step(dp, stalls=stalls):
+            if stalls:
+                time.sleep(stalls.pop())
+            step(dp)
+
+        plant.plant.step = stalled_step
+        assert spin_until(executor, lambda: not stalls and plant.plant.k > k + 50, timeout=10)
+        plant.plant.step = step
         # At least stall/dt − 1 steps fell due during the stall: published late in a burst
         # when it was short (≤ 100 steps), skipped (and said so) when it was long.
         behind = round(stall / 1e-3) - 1
