@@ -21,7 +21,9 @@ import math
 import time
 from collections import deque
 
+from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -72,6 +74,7 @@ class ControllerNode(Node):
         self._reference_sub = self.create_subscription(JointTrajectory, "reference",
                                                        self._on_reference_data, LOOP_QOS, raw=True)
         wall_timer(self, 0.5, self._on_watch)
+        self._plant_mode: object = None  # senders' parameter clients while asking; "told" after
         self._reaches_plant = False  # lockstep: the first ΔP waits until it will reach the plant
         wall_timer(self, 0.01, lambda: self._pending and self._try_answer())
         self.get_logger().info(f"{cfg.mode}, law {cfg.law}, λ = {cfg.surface_slope:g}, "
@@ -266,7 +269,39 @@ class ControllerNode(Node):
         self._references = {k: v for k, v in self._references.items() if k <= t_ns}
         self._last_ns = None
 
+    def _check_plant_mode(self) -> None:
+        """Ask the nodes sending the states for their ``mode`` and say so if it is not ours: a
+        lockstep plant with a realtime controller still runs, but not deterministically.
+        Every sender is asked (a killed one lingers in discovery for a while, and never
+        answers); nodes without a ``mode`` are no plant and are passed over."""
+        if self._plant_mode == "told":
+            return
+        clients = self._plant_mode if isinstance(self._plant_mode, dict) else {}
+        self._plant_mode = clients
+        for sender in self.get_publishers_info_by_topic(self._state_sub.topic_name):
+            name = f"{sender.node_namespace.rstrip('/')}/{sender.node_name}"
+            if name not in clients:
+                clients[name] = AsyncParameterClient(self, name)
+        for name, client in list(clients.items()):
+            if client is not None and client.services_are_ready():
+                clients[name] = None  # asked
+                client.get_parameters(["mode"]).add_done_callback(
+                    lambda future, name=name: self._compare_mode(name, future))
+
+    def _compare_mode(self, name: str, future) -> None:
+        values = future.result().values if future.result() else []
+        if not values or values[0].type != ParameterType.PARAMETER_STRING:
+            return
+        theirs, ours = values[0].string_value, self.params.config.mode
+        if theirs != ours:
+            self.get_logger().warn(
+                f"{name} runs {theirs} but this controller's mode is {ours}: set "
+                f"mode:={theirs} here too" + (" (lockstep is deterministic only so)"
+                                              if theirs == "lockstep" else ""))
+        self._plant_mode = "told"
+
     def _on_watch(self) -> None:
+        self._check_plant_mode()
         if not self._pending or self.params.config.mode != "lockstep":
             return
         waited = time.monotonic() - self._waiting_since

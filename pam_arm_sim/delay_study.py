@@ -32,11 +32,11 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from pam_arm_sim import metrics
+from pam_arm_sim.formatting import _LABEL, Progress, _f, _table
 from pam_arm_sim.simulate import Run, Scenario, simulate
 
 __all__ = ["DELAYS_MS", "LOST", "Point", "DelayStudy", "scenario", "measure", "study",
@@ -51,9 +51,7 @@ LOST = 0.05
 SETTLE = 10.0
 LAWS = ("csmc", "sta")
 PROFILES = ("sines", "steps")
-_LABEL = {"csmc": "CSMC", "sta": "STA"}
 
-Progress = Callable[[str], None]
 
 
 def scenario(law: str, profile: str, delay_ms: int) -> Scenario:
@@ -226,20 +224,8 @@ def study(delays_ms: tuple = DELAYS_MS, threshold: float = LOST, limit_ms: int =
 # -- the report's section --------------------------------------------------------------------
 
 
-def _f(x: float, digits: int = 3) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "—"
-    if x == 0.0:
-        return "0"
-    if 1e-3 <= abs(x) < 1e5:
-        decimals = max(0, digits - 1 - int(math.floor(math.log10(abs(x)))))
-        return f"{x:.{decimals}f}"
-    return f"{x:.{digits - 1}e}"
-
-
-def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    return (["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-            + ["| " + " | ".join(row) + " |" for row in rows])
+def _table_lines(header: list[str], rows: list[list[str]]) -> list[str]:
+    return _table(header, rows).split("\n")
 
 
 def boundary_sentence(st: DelayStudy, law: str) -> str:
@@ -289,12 +275,12 @@ def markdown(st: DelayStudy, picture: str | None = None) -> list[str]:
         "",
         "Sines (eq. 32, 100 s):",
         "",
-        *_table(["law", "delay [ms]", "RMS e [mrad]", "max e [mrad]",
+        *_table_lines(["law", "delay [ms]", "RMS e [mrad]", "max e [mrad]",
                  "ΔP total variation [kPa/s]", "ΔP RMS > 10 Hz [kPa]"], rows_sines),
         "",
         "Steps (60 s):",
         "",
-        *_table(["law", "delay [ms]", "RMS e, held levels [mrad]", "max e [mrad]",
+        *_table_lines(["law", "delay [ms]", "RMS e, held levels [mrad]", "max e [mrad]",
                  "overshoot at the 100° step [%]", "ΔP total variation [kPa/s]",
                  "ΔP RMS > 10 Hz [kPa]"], rows_steps),
         "",

@@ -786,3 +786,13 @@ def test_a_misspelt_parameter_is_named_not_silently_dropped(context, executor):
     assert spin_until(executor, lambda: probe.said("pam_arm_controller", "ignored unknown",
                                                    "sta.gian"), timeout=10)
     assert controller.params.config.sta_gain == 2.0  # the default: the typo changed nothing
+
+
+def test_a_controller_in_another_mode_than_the_plant_says_so(context, executor):
+    probe = Probe(context)
+    plant = PlantNode(context=context, parameter_overrides=params(mode="lockstep", duration=0.5))
+    controller = ControllerNode(context=context, parameter_overrides=params(mode="realtime"))
+    for n in (probe, plant, controller, ReferenceNode(context=context)):
+        executor.add_node(n)
+    assert spin_until(executor, lambda: probe.said(
+        "pam_arm_controller", "/pam_arm_sim runs lockstep", "mode:=lockstep"), timeout=20)

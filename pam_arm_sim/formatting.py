@@ -1,0 +1,35 @@
+"""How the report writes numbers, names and tables: significant digits, the laws' labels,
+degrees, markdown tables, progress lines. No ROS here."""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+#: Where the report's progress lines go (e.g. ``print``).
+Progress = Callable[[str], None]
+
+#: The laws as the report names them.
+_LABEL = {"csmc": "CSMC", "sta": "STA"}
+#: Degrees per radian.
+_DEG = 180.0 / math.pi
+
+
+def _f(x: float, digits: int = 3) -> str:
+    """A number with ``digits`` significant digits, without exponent where readable."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if x == 0.0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e5:
+        decimals = max(0, digits - 1 - int(math.floor(math.log10(abs(x)))))
+        return f"{x:.{decimals}f}"
+    return f"{x:.{digits - 1}e}"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    """A markdown table; a ``|`` inside a cell is escaped."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |"
+              for row in rows]
+    return "\n".join(lines)
