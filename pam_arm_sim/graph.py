@@ -32,6 +32,16 @@ def _overrides(values: dict) -> list[Parameter]:
             for name, v in values.items()]
 
 
+def _recorded(parameters: dict[str, dict]) -> dict[str, dict]:
+    """The parameters with the plant waiting for the recorder: discovery between processes
+    can take seconds (LOCALHOST discovery), and a plant that started without it would leave
+    the first states out of the bag."""
+    plant = parameters.get("pam_arm_sim", {})
+    if plant.get("wait_for"):
+        return parameters
+    return {**parameters, "pam_arm_sim": {**plant, "wait_for": ("pam_arm_recorder",)}}
+
+
 def build(context: rclpy.Context, parameters: dict[str, dict], namespace: str | None = None,
           record: Path | None = None) -> list[Node]:
     """The graph's nodes in ``context``, the recorder first so it sees the run from t = 0."""
@@ -42,12 +52,22 @@ def build(context: rclpy.Context, parameters: dict[str, dict], namespace: str | 
     kw = dict(context=context, cli_args=_namespace_arguments(namespace))
     nodes: list[Node] = []
     if record is not None:
-        from pam_arm_sim.recorder import RecorderNode
-        rec = {"output": str(record), **parameters.get("pam_arm_recorder", {})}
-        nodes.append(RecorderNode(parameter_overrides=_overrides(rec), **kw))
-    for cls, name in ((ReferenceNode, "pam_arm_reference"), (ControllerNode, "pam_arm_controller"),
-                      (PlantNode, "pam_arm_sim")):
-        nodes.append(cls(parameter_overrides=_overrides(parameters.get(name, {})), **kw))
+        parameters = _recorded(parameters)
+    try:
+        if record is not None:
+            from pam_arm_sim.recorder import RecorderNode
+            rec = {"output": str(record), **parameters.get("pam_arm_recorder", {})}
+            nodes.append(RecorderNode(parameter_overrides=_overrides(rec), **kw))
+        for cls, name in ((ReferenceNode, "pam_arm_reference"),
+                          (ControllerNode, "pam_arm_controller"), (PlantNode, "pam_arm_sim")):
+            nodes.append(cls(parameter_overrides=_overrides(parameters.get(name, {})), **kw))
+    except BaseException:
+        # One refused its parameters: the ones made before it go too (the recorder closes
+        # its bag, empty but readable).
+        for node in reversed(nodes):
+            getattr(node, "close", lambda: None)()
+            node.destroy_node()
+        raise
     return nodes
 
 
@@ -72,6 +92,8 @@ def ros_arguments(values: dict) -> list[str]:
 def commands(parameters: dict[str, dict], namespace: str | None = None,
              record: Path | None = None, params_file: Path | None = None) -> list[list[str]]:
     """One command line per node, as a user would type them in separate terminals."""
+    if record is not None:
+        parameters = _recorded(parameters)
     names = (["pam_arm_recorder"] if record is not None else []) + [
         "pam_arm_reference", "pam_arm_controller", "pam_arm_sim"]
     out = []

@@ -11,8 +11,9 @@ subscribes ``delta_p``. Two modes (parameter ``mode``):
   pending state again, so a restarted controller or reference picks the run up where it
   stopped.
 
-Both start once a controller (a ``delta_p`` publisher and a ``joint_states`` subscriber) and a
-reference (a ``reference`` publisher) are on the graph.
+Both start once a controller (a ``delta_p`` publisher and a ``joint_states`` subscriber), a
+reference (a ``reference`` publisher) and the nodes named in ``wait_for`` (e.g. a recorder)
+are on the graph, and every subscriber it shows is matched.
 """
 
 from __future__ import annotations
@@ -100,7 +101,22 @@ class PlantNode(Node):
         reference = self.resolve_topic_name("reference")
         if self.count_publishers(reference) == 0:
             missing.append(f"a {reference} publisher (the reference node)")
+        for name in self.params.config.wait_for:
+            node = self._node_key(name)
+            # Either topic will do (a recorder of a few topics still takes /clock); the run
+            # starts only with every subscriber shown matched anyway (_all_matched).
+            if not any(matched(self, pub, needs=node) for pub in (self._state_pub, self._clock_pub)):
+                missing.append(f"{node[0].rstrip('/')}/{node[1]} subscribed to "
+                               f"{self._state_pub.topic_name} or {self._clock_pub.topic_name}")
         return missing
+
+    def _node_key(self, name: str) -> tuple[str, str]:
+        """(namespace, name) of a node named as users write it: relative names are in this
+        node's namespace, as topic names are."""
+        if name.startswith("/"):
+            namespace, _, base = name.rpartition("/")
+            return namespace or "/", base
+        return self.get_namespace(), name
 
     def _all_matched(self) -> bool:
         return all(matched(self, pub) for pub in (self._state_pub, self._clock_pub))
@@ -232,8 +248,12 @@ class PlantNode(Node):
             # Start once the peers are there and every subscriber the graph shows (a recorder
             # too) is matched, and that has held for a few checks: who joins at the same
             # moment then sees the run from t = 0.
-            ready = not self._peers() and self._all_matched()
+            missing = self._peers()
+            ready = not missing and self._all_matched()
             self._ready_checks = self._ready_checks + 1 if ready else 0
+            if missing and time.monotonic() - self._waiting_since > _STALL:
+                self.get_logger().info(f"waiting for {', '.join(missing)}",
+                                       throttle_duration_sec=5.0)
             if self._ready_checks >= 4:
                 self._start()
                 self._progress = (time.monotonic(), 0)

@@ -52,6 +52,9 @@ class PlantConfig:
     duration: float = parameter(0.0, "stop after this much sim time [s]; 0 = run on", low=0.0)
     command_delay: float = parameter(0.0, "transport delay of ΔP [s], a whole number of steps",
                                      low=0.0)
+    wait_for: tuple = parameter((), "nodes (e.g. [pam_arm_recorder]) that must have subscribed to "
+                                "joint_states or /clock before the run starts, so that they see "
+                                "it from t = 0", read_only=True)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -72,6 +75,10 @@ class PlantConfig:
         require(abs(steps - round(steps)) < 1e-6, "command_delay", delay,
                 f"must be a whole number of steps of dt = {dt:g} s")
         set_(self, "command_delay", delay)
+        names = tuple(self.wait_for)
+        require(all(isinstance(n, str) and n.strip("/") for n in names), "wait_for", names,
+                "must be node names")
+        set_(self, "wait_for", names)
 
     @property
     def dt_ns(self) -> int:

@@ -14,6 +14,7 @@ from typing import Any, Callable, Iterable
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rcl
 from rclpy.experimental import EventsExecutor
@@ -29,9 +30,11 @@ __all__ = ["LOOP_QOS", "StartupError", "ConfigParameters", "run", "stamp_to_ns",
            "use_sim_time_by_default", "matched", "wall_timer", "settle_garbage_collector"]
 
 #: The 1 kHz loop topics (joint_states, reference, delta_p, controller_state, /clock):
-#: reliable, so lockstep never loses a step, and deep enough (0.1 s at 1 kHz) that a
-#: recorder or a plot lagging for a moment loses nothing either.
-LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: reliable, so lockstep never loses a step, and deep enough (1 s at 1 kHz) that a recorder
+#: or a plot lagging for a moment loses nothing either: a reliable writer keeps only its
+#: last ``depth`` samples for a reader that has not acknowledged them (0.1 s was seen to lose
+#: states on a loaded 2-core machine).
+LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 class StartupError(Exception):
@@ -107,7 +110,10 @@ def _descriptor(spec: Spec) -> ParameterDescriptor:
 
 
 def _python_value(value: Any) -> Any:
-    """ROS parameter value → the config's Python value (arrays become tuples)."""
+    """ROS parameter value → the config's Python value (arrays become tuples; an array
+    declared empty and never set is not set: None)."""
+    if value is None:
+        return ()
     if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
         return tuple(value)
     return value
@@ -130,17 +136,15 @@ class ConfigParameters:
         self._cls = config_cls
         self._specs = {s.name: s for s in specs(config_cls)}
         self._on_change = on_change
-        for spec in self._specs.values():
-            default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-            try:
-                node.declare_parameter(spec.name, default, _descriptor(spec))
-            except Exception as exc:  # rclpy raises several types; all mean a bad start value
-                raise StartupError(f"{node.get_name()}: parameter {spec.name}: "
-                                   f"{_reason(exc, spec)}") from None
         try:
-            self.config = from_parameters(config_cls, self._values(self._specs))
-        except ValueError as exc:
-            raise StartupError(f"{node.get_name()}: parameter {exc}") from None
+            self.config = self._declare()
+        except StartupError:
+            # The node never comes to be: leave no half-made one behind. Its rosout publisher
+            # is registered by name, and a stray node of that name, whenever it is finally
+            # collected, unregisters it for the next node so named (its logs then reach no
+            # /rosout). The base class's destroy: the subclass's fields are not made yet.
+            Node.destroy_node(node)
+            raise
         unknown = sorted(n for n in getattr(node, "_parameter_overrides", {})
                          if not node.has_parameter(n) and not n.startswith("qos_overrides."))
         if unknown:
@@ -152,8 +156,24 @@ class ConfigParameters:
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
 
+    def _declare(self):
+        node = self._node
+        for spec in self._specs.values():
+            default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+            if default == []:  # rclpy cannot tell the type of an empty list: say it
+                default = Parameter.Type.STRING_ARRAY
+            try:
+                node.declare_parameter(spec.name, default, _descriptor(spec))
+            except Exception as exc:  # rclpy raises several types; all mean a bad start value
+                raise StartupError(f"{node.get_name()}: parameter {spec.name}: "
+                                   f"{_reason(exc, spec)}") from None
+        try:
+            return from_parameters(self._cls, self._values(self._specs))
+        except ValueError as exc:
+            raise StartupError(f"{node.get_name()}: parameter {exc}") from None
+
     def _values(self, names: Iterable[str]) -> dict:
-        return {n: _python_value(self._node.get_parameter(n).value) for n in names}
+        return {n: _python_value(self._node.get_parameter_or(n).value) for n in names}
 
     def _coerce(self, parameters: list[Parameter]) -> list[Parameter]:
         out = []
@@ -218,6 +238,18 @@ def _drain(executor, quiet: float = 0.05, limit: float = 1.0) -> None:
             last = time.monotonic()
 
 
+def _flush(nodes: list[Node], limit: float = 2.0) -> None:
+    """Wait (at most ``limit`` seconds in all) until every reliable sample published is
+    acknowledged: a process that exits at once takes the last states of a run with it, out of
+    reach of a recorder or plot in another process that had not acknowledged them yet."""
+    deadline = time.monotonic() + limit
+    for node in nodes:
+        for publisher in node.publishers:
+            left = deadline - time.monotonic()
+            if left <= 0 or not publisher.wait_for_all_acked(Duration(seconds=left)):
+                return
+
+
 def run(build: Callable[[rclpy.Context], list[Node]], args: list[str] | None = None) -> int:
     """The main() of a pam-arm process: init, build its nodes, spin, and always clean up.
 
@@ -256,6 +288,7 @@ def run(build: Callable[[rclpy.Context], list[Node]], args: list[str] | None = N
             executor.spin_until_future_complete(stop, timeout_sec=0.1)
         if stop.result() == "finished":
             _drain(executor)
+            _flush(nodes)
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = 2

@@ -59,12 +59,12 @@ class Scenario:
         )
 
     def parameters(self) -> dict:
-        """Node name → ROS-named parameters, as the nodes would declare them."""
-        return {
-            "pam_arm_sim": to_parameters(self.plant),
-            "pam_arm_reference": to_parameters(self.reference),
-            "pam_arm_controller": to_parameters(self.controller),
-        }
+        """Node name → ROS-named parameters, as the nodes would declare them; empty arrays
+        are left out (ROS cannot type them, and they are the defaults)."""
+        configs = {"pam_arm_sim": self.plant, "pam_arm_reference": self.reference,
+                   "pam_arm_controller": self.controller}
+        return {node: {k: v for k, v in to_parameters(c).items() if v != ()}
+                for node, c in configs.items()}
 
     @property
     def name(self) -> str:

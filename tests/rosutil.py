@@ -8,7 +8,9 @@ from typing import Callable
 import pytest
 import rclpy
 from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 
 
 def params(**values) -> list[Parameter]:
@@ -26,6 +28,36 @@ def spin_until(executor, predicate: Callable[[], bool], timeout: float = 30.0) -
             return False
         executor.spin_once(timeout_sec=0.01)
     return True
+
+
+
+def spin_all(executors, predicate: Callable[[], bool], timeout: float = 30.0) -> bool:
+    """:func:`spin_until` over several executors, each given a slice in turn."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        for ex in executors:
+            ex.spin_once(timeout_sec=0.0001)
+    return True
+
+
+def wait_heard_by(executors, user: Node, name: str) -> None:
+    """Wait until the process that runs node ``name`` has answered a parameter request from a
+    client made now. It has then matched every endpoint that this process made before (the
+    discovery data of a participant arrive in the order its endpoints were made), e.g. a
+    probe's subscriptions: nothing it publishes from now on is missed by the probe, and a
+    plant counts the probe among the subscribers it waits for."""
+    client = AsyncParameterClient(user, name)
+    assert spin_all(executors, client.services_are_ready, timeout=30)
+    # A server that has matched the request topic but not yet the response one drops its
+    # answer ("failed to send response"): ask again until an answer comes.
+    for _ in range(15):
+        future = client.get_parameters(["use_sim_time"])  # every rclpy node has it
+        if spin_all(executors, future.done, timeout=2):
+            assert future.result().values
+            return
+    raise AssertionError(f"{name} never answered a parameter request")
 
 
 @pytest.fixture

@@ -63,7 +63,9 @@ def test_nodes_start_in_any_order(context, executor):
     offline one, from t = 0."""
     probe = Probe(context)
     executor.add_node(probe)
-    reference, controller, plant = graph.commands(lockstep("csmc", 2.0))
+    parameters = lockstep("csmc", 2.0)
+    parameters["pam_arm_sim"]["wait_for"] = ["probe"]  # so that the probe sees t = 0
+    reference, controller, plant = graph.commands(parameters)
     procs = []
     try:
         for cmd in (plant, controller, reference):

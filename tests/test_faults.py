@@ -54,7 +54,8 @@ from pam_arm_sim.plant import Plant, PlantConfig
 from pam_arm_sim.ros import LOOP_QOS, stamp_to_ns
 from pam_arm_sim.schema import specs
 from pam_arm_sim.simulate import Scenario, simulate
-from rosutil import context, executor, params, spin_until  # noqa: F401  (fixtures)
+from rosutil import (context, executor, params, spin_all, spin_until,  # noqa: F401  (fixtures)
+                     wait_heard_by)
 
 COL = {name: i for i, name in enumerate(STATE_FIELDS)}
 DT_NS = 1_000_000
@@ -114,17 +115,6 @@ class Probe(Node):
         return [m for n, _, m in self.logs if n == node and all(w in m for w in words)]
 
 
-def spin_all(executors, predicate, timeout: float = 30.0) -> bool:
-    """:func:`rosutil.spin_until` over several executors, each given a slice in turn."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        for ex in executors:
-            ex.spin_once(timeout_sec=0.0001)
-    return True
-
-
 @pytest.fixture
 def second_executor(context):
     """Another executor on the test's context: nodes in it spin while the first one's pause."""
@@ -169,18 +159,6 @@ def start_reference(processes, tmp_path: Path, tag: str, **values) -> subprocess
 def kill(proc: subprocess.Popen) -> None:
     proc.send_signal(signal.SIGKILL)
     assert proc.wait(timeout=20) == -signal.SIGKILL
-
-
-def wait_heard_by(executors, user: Node, name: str) -> None:
-    """Wait until the process that runs node ``name`` has answered a parameter request from a
-    client made now. It has then matched every endpoint that this process made before (the
-    discovery data of a participant arrive in the order its endpoints were made), e.g. the
-    probe's subscriptions: nothing it publishes from now on is missed by the probe."""
-    client = AsyncParameterClient(user, name)
-    assert spin_all(executors, client.services_are_ready, timeout=30)
-    future = client.get_parameters(["law"])
-    assert spin_all(executors, future.done, timeout=30)
-    assert future.result().values
 
 
 def record_steps(plant_node: PlantNode) -> list[tuple[int, bool, float]]:
@@ -254,14 +232,16 @@ def test_controller_killed_realtime_plant_goes_safe_then_recovers(
     n_before = len(probe.answers)
     start_controller(processes, tmp_path, "second", law="sta")
     wait_heard_by([second_executor], user, "pam_arm_controller")
-    assert spin_all(loop, lambda: not plant.safe and len(probe.answers) > n_before + 300,
-                    timeout=30)
+    # The plant leaves the safe state on the first command it hears (the executor's thread)
+    # and applies it at its next step (the pacer's): wait for that step, not just the flag.
+    assert spin_all(loop, lambda: not steps[-1][1] and steps[-1][2] != 0.0
+                    and len(probe.answers) > n_before + 300, timeout=30)
     assert spin_all(loop, lambda: probe.said("pam_arm_sim", "delta_p is back",
                                              "leaving the safe state"), timeout=10)
     assert not plant.safe
     # Commands applied again, and the restarted super-twisting law started from z = 0.
     i_back = next(i for i in range(i_safe, len(steps)) if not steps[i][1])
-    assert any(applied != 0.0 for _, _, applied in steps[i_back:])
+    assert all(not safe for _, safe, _ in steps[i_back:])
     new = probe.answers[n_before:]
     assert new[0][COL["sta_z"]] == 0.0
     assert new[0][COL["law"]] == 1.0
@@ -788,6 +768,50 @@ def test_a_misspelt_parameter_is_named_not_silently_dropped(context, executor):
     assert controller.params.config.sta_gain == 2.0  # the default: the typo changed nothing
 
 
+def test_a_plant_told_to_wait_for_a_node_starts_only_with_it_and_says_why(context, executor):
+    plant = PlantNode(context=context, parameter_overrides=params(
+        mode="lockstep", duration=0.3, wait_for=["probe"]))
+    for n in (plant, ControllerNode(context=context), ReferenceNode(context=context)):
+        executor.add_node(n)
+    listener = Probe(context, "listener")  # hears the plant say why it waits
+    executor.add_node(listener)
+    assert spin_until(executor, lambda: listener.said(
+        "pam_arm_sim", "waiting for /probe subscribed to /joint_states or /clock"), timeout=20)
+    assert not plant.started
+    probe = Probe(context)
+    executor.add_node(probe)
+    assert spin_until(executor, lambda: plant.finished.done() and len(probe.states) >= 300,
+                      timeout=20)
+    assert [s[0] for s in probe.states] == [k * 1_000_000 for k in range(300)]
+
+
+def test_wait_for_takes_node_names_only(context):
+    from pam_arm_sim.ros import StartupError
+
+    with pytest.raises(StartupError, match=r"wait_for = \('probe', ''\): must be node names"):
+        PlantNode(context=context, parameter_overrides=params(wait_for=["probe", ""]))
+
+
+def test_a_node_refusing_its_start_values_leaves_nothing_behind(context, executor):
+    """A node that refuses its parameters is gone at once: no stray node in the graph, and
+    none that, collected later, would silence the /rosout of the next node of its name."""
+    import gc
+
+    from pam_arm_sim.ros import StartupError
+
+    probe = Probe(context)
+    executor.add_node(probe)
+    with pytest.raises(StartupError, match="law"):
+        ControllerNode(context=context, parameter_overrides=params(law="pid"))
+    controller = ControllerNode(context=context)
+    executor.add_node(controller)
+    gc.collect()
+    controller.get_logger().info("still heard")
+    assert spin_until(executor, lambda: probe.said("pam_arm_controller", "still heard"),
+                      timeout=10), probe.logs
+    assert probe.get_node_names().count("pam_arm_controller") == 1
+
+
 def test_a_controller_in_another_mode_than_the_plant_says_so(context, executor):
     probe = Probe(context)
     plant = PlantNode(context=context, parameter_overrides=params(mode="lockstep", duration=0.5))
@@ -795,4 +819,4 @@ def test_a_controller_in_another_mode_than_the_plant_says_so(context, executor):
     for n in (probe, plant, controller, ReferenceNode(context=context)):
         executor.add_node(n)
     assert spin_until(executor, lambda: probe.said(
-        "pam_arm_controller", "/pam_arm_sim runs lockstep", "mode:=lockstep"), timeout=20)
+        "pam_arm_controller", "/pam_arm_sim runs lockstep", "mode:=lockstep"), timeout=20), probe.logs

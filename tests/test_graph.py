@@ -94,12 +94,14 @@ def test_lockstep_as_three_processes_equals_offline(context, executor):
     duration = 3.0
     probe = Probe(context)
     executor.add_node(probe)
-    cmds = graph.commands(lockstep("sta", duration))
-    procs = [subprocess.Popen(c) for c in cmds]
+    parameters = lockstep("sta", duration)
+    parameters["pam_arm_sim"]["wait_for"] = ["probe"]  # discovery between processes takes time
+    procs = [subprocess.Popen(c) for c in graph.commands(parameters)]
     try:
         exited = spin_until(executor, lambda: procs[-1].poll() is not None, timeout=60)
         assert exited and procs[-1].returncode == 0, (procs[-1].poll(), len(probe.states))
-        assert spin_until(executor, lambda: len(probe.states) >= 3000, timeout=10), len(probe.states)
+        assert spin_until(executor, lambda: len(probe.states) >= 3000, timeout=10), \
+            sorted(set(range(0, 3_000_000_000, 1_000_000)) - {s[0] for s in probe.states})[:10]
     finally:
         for p in procs:
             p.terminate()
