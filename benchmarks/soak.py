@@ -54,6 +54,7 @@ from rclpy.task import Future  # noqa: E402
 
 from pam_arm_sim import graph  # noqa: E402
 from pam_arm_sim.bag_ros import message_class  # noqa: E402
+from pam_arm_sim.ros import LOOP_QOS  # noqa: E402
 
 LOOP_TOPICS = {
     "/joint_states": "sensor_msgs/msg/JointState",
@@ -323,9 +324,9 @@ def main() -> int:
     answered = max(taps["/delta_p"].last, recorded.get("/delta_p", {}).get("last", 0))
     stale = (work / "controller.log").read_text().count("reference is stale")
     print(f"states the controller did not answer: {steps - answered} of {steps}; stale-reference "
-          f"warnings: {stale}. (In realtime it answers every state it takes, at once; one it "
-          "never took was most likely dropped from its input queue, KEEP_LAST 100 = 0.1 s, "
-          "while its process was descheduled: compare the plant's skipped steps.)")
+          f"warnings: {stale}. (In realtime it answers every state it takes, at once; a state "
+          f"it never took was dropped from its input queue, KEEP_LAST {LOOP_QOS.depth}, while "
+          "its process was descheduled, or its answer was cut off as the run ended.)")
 
     print(f"\nRSS [MB] (sampled every {opts.rss_every:g} s; growth from {warmup:g} s into the "
           f"run to its end; target < {RSS_TARGET_MB:g} MB)")

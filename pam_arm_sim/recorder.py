@@ -112,6 +112,13 @@ class RecorderNode(Node):
 
     def __init__(self, node_name: str = "pam_arm_recorder", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        try:
+            self._start()
+        except BaseException:
+            Node.destroy_node(self)  # no half-made node left behind (see ConfigParameters)
+            raise
+
+    def _start(self) -> None:
         use_sim_time_by_default(self)
         self.declare_parameter("output", "", ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING, read_only=True,

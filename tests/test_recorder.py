@@ -144,6 +144,10 @@ def test_refuses_to_write_over_an_existing_bag(context, tmp_path):
         RecorderNode(context=context, parameter_overrides=[Parameter("output", value=str(out))])
     assert (out / "metadata.yaml").read_text() == "precious"
     assert [p.name for p in out.iterdir()] == ["metadata.yaml"]
+    # and the refused recorder is gone at once, not left in the graph
+    other = Node("other", context=context)
+    assert "pam_arm_recorder" not in other.get_node_names()
+    other.destroy_node()
 
 
 # --- the recorder as a process --------------------------------------------------------------
