@@ -16,7 +16,7 @@ import yaml
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-__all__ = ["NODES", "build", "commands", "run_processes", "ros_arguments"]
+__all__ = ["NODES", "build", "commands", "run_processes", "stop_processes", "ros_arguments"]
 
 #: Default node name → the module whose ``main`` runs it.
 NODES = {
@@ -128,15 +128,21 @@ def run_processes(cmds: list[list[str]], timeout: float | None = None) -> int:
             procs[-1].send_signal(signal.SIGINT)
             code = procs[-1].wait(timeout=10)
     finally:
-        for p in procs[:-1]:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes(procs)
         for s, handler in previous.items():
             signal.signal(s, handler)
     return code
+
+
+def stop_processes(procs: list[subprocess.Popen], sig: int = signal.SIGINT,
+                   timeout: float = 10.0) -> None:
+    """Send ``sig`` to those still running, wait up to ``timeout`` for each, kill the rest."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(sig)
+    for p in procs:
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()

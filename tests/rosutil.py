@@ -69,11 +69,21 @@ def context():
     rclpy.try_shutdown(context=ctx)
 
 
-@pytest.fixture
-def executor(context):
+def _executor(context):
     ex = EventsExecutor(context=context)
     yield ex
     # A context's shutdown leaves its nodes in the graph until they are destroyed.
     for node in ex.get_nodes():
         node.destroy_node()
     ex.shutdown()
+
+
+@pytest.fixture
+def executor(context):
+    yield from _executor(context)
+
+
+@pytest.fixture
+def second_executor(context):
+    """Another executor on the test's context: nodes in it spin while the first one's pause."""
+    yield from _executor(context)

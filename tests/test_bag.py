@@ -334,7 +334,7 @@ def test_truncated_file_says_to_reindex_and_is_left_alone(tmp_path):
 # --- recovery -------------------------------------------------------------------------------
 
 
-def _messages_in_complete_chunks(path: Path) -> int:
+def messages_in_complete_chunks(path: Path) -> int:
     """Count with mcap's own stream reader what a reindex can recover: the messages of every
     chunk before the file is cut off."""
     n = 0
@@ -368,7 +368,7 @@ def test_reindex_recovers_every_complete_chunk_and_keeps_the_original(tmp_path):
     folder = tmp_path / "killed"
     expected, original = crashed_bag(folder)
     assert not (folder / "metadata.yaml").exists()
-    assert _messages_in_complete_chunks(folder / "killed_0.mcap") == expected
+    assert messages_in_complete_chunks(folder / "killed_0.mcap") == expected
     result = bag.reindex(folder)
     assert result.messages == expected
     assert (folder / "killed_0.mcap.damaged").read_bytes() == original

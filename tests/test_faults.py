@@ -33,7 +33,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Log
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -54,8 +53,8 @@ from pam_arm_sim.plant import Plant, PlantConfig
 from pam_arm_sim.ros import LOOP_QOS, stamp_to_ns
 from pam_arm_sim.schema import specs
 from pam_arm_sim.simulate import Scenario, simulate
-from rosutil import (context, executor, params, spin_all, spin_until,  # noqa: F401  (fixtures)
-                     wait_heard_by)
+from rosutil import (context, executor, params, second_executor,  # noqa: F401  (fixtures)
+                     spin_all, spin_until, wait_heard_by)
 
 COL = {name: i for i, name in enumerate(STATE_FIELDS)}
 DT_NS = 1_000_000
@@ -113,16 +112,6 @@ class Probe(Node):
     def said(self, node: str, *words: str) -> list[str]:
         """Lines logged by ``node`` that contain every one of ``words``."""
         return [m for n, _, m in self.logs if n == node and all(w in m for w in words)]
-
-
-@pytest.fixture
-def second_executor(context):
-    """Another executor on the test's context: nodes in it spin while the first one's pause."""
-    ex = EventsExecutor(context=context)
-    yield ex
-    for node in ex.get_nodes():
-        node.destroy_node()
-    ex.shutdown()
 
 
 @pytest.fixture

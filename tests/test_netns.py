@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import textwrap
@@ -35,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pam_arm_sim import graph
 from pam_arm_sim.simulate import Scenario, simulate
 
 pytestmark = [pytest.mark.netns, pytest.mark.subprocess]
@@ -203,15 +205,7 @@ def test_lockstep_across_two_namespaces_equals_offline(link, tmp_path, way):
         procs.append(plant)
         code = plant.wait(timeout=100)
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        graph.stop_processes(procs, signal.SIGTERM, timeout=20)
     logs = {n: (tmp_path / f"{n}.log").read_text() for n in ("plant", "controller", "reference")}
     assert code == 0, logs
     rx, tx = (now - then for now, then in zip(_packets(b, vb), before))

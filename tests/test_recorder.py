@@ -12,8 +12,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from mcap.records import Chunk, Message
-from mcap.stream_reader import StreamReader, breakup_chunk
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -29,6 +27,7 @@ from pam_arm_sim.bag import BagReader, BagWriter
 from pam_arm_sim.recorder import RecorderNode
 from pam_arm_sim.replay import ReplayNode
 from rosutil import context, executor, spin_until  # noqa: F401  (fixtures)
+from test_bag import messages_in_complete_chunks
 
 #: Test publishers keep every message until it is acknowledged (a test publishes faster than
 #: the graph's 1 kHz), so that a loss can only be the recorder's.
@@ -195,19 +194,6 @@ def test_a_signal_closes_a_valid_bag(context, executor, tmp_path, sig):
     assert recorded_values(out) == [0.5 * k for k in range(300)]
     with RosbagsReader(out) as rr:
         assert sum(1 for _ in rr.messages()) == sum(c.msgcount for c in rr.connections) >= 300
-
-
-def messages_in_complete_chunks(path: Path) -> int:
-    """mcap's own stream reader: the messages of every chunk before the cut-off end."""
-    n = 0
-    with open(path, "rb") as f:
-        try:
-            for record in StreamReader(f, emit_chunks=True).records:
-                if isinstance(record, Chunk):
-                    n += sum(isinstance(r, Message) for r in breakup_chunk(record))
-        except Exception:
-            pass
-    return n
 
 
 @pytest.mark.subprocess
