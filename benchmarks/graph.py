@@ -20,6 +20,7 @@ import argparse
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -131,20 +132,27 @@ def bare_in_process(steps: int) -> float:
     return _run_bare(ex, plant, ctx, [plant, ref, ctl])
 
 
-def bare_processes(steps: int) -> float:
-    """Steps/s of the bare ring with reference and controller in processes of their own."""
+@contextmanager
+def _bare_peers():
+    """(context, executor) in this process, with the bare reference and controller running
+    in processes of their own until the block ends."""
     procs = [subprocess.Popen([sys.executable, "-c", BARE, role]) for role in ("reference", "controller")]
     try:
         ctx = rclpy.Context()
         rclpy.init(context=ctx)
-        ex = EventsExecutor(context=ctx)
-        plant = BarePlant(steps, context=ctx)
-        ex.add_node(plant)
-        return _run_bare(ex, plant, ctx, [plant])
+        yield ctx, EventsExecutor(context=ctx)
     finally:
         for p in procs:
             p.terminate()
             p.wait()
+
+
+def bare_processes(steps: int) -> float:
+    """Steps/s of the bare ring with reference and controller in processes of their own."""
+    with _bare_peers() as (ctx, ex):
+        plant = BarePlant(steps, context=ctx)
+        ex.add_node(plant)
+        return _run_bare(ex, plant, ctx, [plant])
 
 
 class BareTicker(BarePlant):
@@ -179,20 +187,12 @@ class BareTicker(BarePlant):
 
 def bare_realtime(seconds: float) -> np.ndarray:
     """Loop latency [ms] of the bare ring at 1 kHz, reference and controller in processes."""
-    procs = [subprocess.Popen([sys.executable, "-c", BARE, role]) for role in ("reference", "controller")]
-    try:
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx)
-        ex = EventsExecutor(context=ctx)
+    with _bare_peers() as (ctx, ex):
         plant = BareTicker(seconds, context=ctx)
         ex.add_node(plant)
         settle_garbage_collector()
         _run_bare(ex, plant, ctx, [plant])
         return np.array(plant.latency) / 1e6
-    finally:
-        for p in procs:
-            p.terminate()
-            p.wait()
 
 
 def _run_bare(ex, plant, ctx, nodes) -> float:

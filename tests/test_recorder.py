@@ -9,6 +9,7 @@ import signal
 import struct
 import subprocess
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -174,21 +175,29 @@ def recorded_values(out: Path) -> list[float]:
         return [struct.unpack("<d", m.data[4:])[0] for m in r.messages(["/delta_p"])]
 
 
-@pytest.mark.subprocess
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_a_signal_closes_a_valid_bag(context, executor, tmp_path, sig):
-    out = tmp_path / "bag"
+@contextmanager
+def recording_300(context, executor, out: Path):
+    """A recorder process on ``out`` with 300 ΔP messages on disk: (process, source). The
+    process is killed at the end if the test left it running."""
     proc = start_recorder(out)
     try:
         src = Source(context, 300, topics=("delta_p",))
         executor.add_node(src)
         assert spin_until(executor, lambda: src.k >= 300 and on_disk(out) >= 300)
-        proc.send_signal(sig)
-        output, _ = proc.communicate(timeout=30)
+        yield proc, src
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.subprocess
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_closes_a_valid_bag(context, executor, tmp_path, sig):
+    out = tmp_path / "bag"
+    with recording_300(context, executor, out) as (proc, _):
+        proc.send_signal(sig)
+        output, _ = proc.communicate(timeout=30)
     assert proc.returncode == 0, output
     assert (out / "metadata.yaml").exists()
     assert recorded_values(out) == [0.5 * k for k in range(300)]
@@ -199,20 +208,12 @@ def test_a_signal_closes_a_valid_bag(context, executor, tmp_path, sig):
 @pytest.mark.subprocess
 def test_sigkill_then_reindex_recovers_every_complete_chunk(context, executor, tmp_path):
     out = tmp_path / "killed"
-    proc = start_recorder(out)
-    try:
-        src = Source(context, 300, topics=("delta_p",))
-        executor.add_node(src)
-        assert spin_until(executor, lambda: src.k >= 300 and on_disk(out) >= 300)
+    with recording_300(context, executor, out) as (proc, src):
         src.n = 400  # 100 more, acknowledged by the recorder but not yet in a closed chunk
         assert spin_until(executor, lambda: src.k >= 400)
         assert src.pubs["delta_p"].wait_for_all_acked(Duration(seconds=10))
         proc.kill()
         proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     assert not (out / "metadata.yaml").exists()
     mcap_file = out / "killed_0.mcap"
     original = mcap_file.read_bytes()
