@@ -2,16 +2,16 @@
 
 Measures, on the paper's sines scenario (eq. 32, 100 s, dt = 1 ms, 100 000 steps):
 
-1. one run of :func:`pam_arm_analysis.simulate.simulate` per law, in steps per second;
+1. one run of :func:`pam_arm_analysis.loop.simulate.simulate` per law, in steps per second;
 2. the same run built with python-control (``control.nlsys`` as a discrete-time system with
    ``dt`` and ``control.input_output_response``), whose update function is our own code
    (``Plant.step`` after ``SlidingModeController.update``), so that the ratio measures the
    machinery around the arithmetic and not the arithmetic;
-3. a Monte Carlo batch (:func:`pam_arm_analysis.simulate.simulate_batch`) of 1000 runs per law,
+3. a Monte Carlo batch (:func:`pam_arm_analysis.loop.simulate.simulate_batch`) of 1000 runs per law,
    in run-steps per second and wall time;
-4. one run per rig level (:data:`pam_arm_analysis.simulate.RIG_LEVELS`: ideal; limit 400 kPa;
+4. one run per rig level (:data:`pam_arm_analysis.loop.simulate.RIG_LEVELS`: ideal; limit 400 kPa;
    + 20 ms pressure lag; + 12-bit encoder and noise) per law (CSMC, STA, ASTA), the
-   controller knowing the rig (:data:`~pam_arm_analysis.simulate.RIG_CONTROLLER`: the limit
+   controller knowing the rig (:data:`~pam_arm_analysis.loop.simulate.RIG_CONTROLLER`: the limit
    with its conditioned integral; the differentiator with the encoder), in steps per second
    and as a ratio to the paper's plant and controller measured in the same run.
 
@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from pam_arm_analysis.simulate import (
+from pam_arm_analysis.loop.simulate import (
     RIG_CONTROLLER,
     RIG_LEVELS,
     Scenario,

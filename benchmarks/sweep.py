@@ -3,7 +3,7 @@
 On the paper's sines (eq. 32, STA, dt = 1 ms) with Monte Carlo draws (default 200 runs of
 100 s: the issue's 10 000-run sweep is 50x that, too long for a shared 2-core machine):
 
-1. the floor: :func:`pam_arm_analysis.simulate.simulate_batch` called directly on the same
+1. the floor: :func:`pam_arm_analysis.loop.simulate.simulate_batch` called directly on the same
    chunks of runs, in this process (runs/s);
 2. the sweep (spec ``metrics: batch``: the floor's own metrics) on 1 worker (in-process) and
    on 2 worker processes, written to parquet chunks and put together, in runs/s and as a
@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pam_arm_analysis.simulate import simulate_batch
-from pam_arm_analysis.sweep import chunk_ranges, sweep
-from pam_arm_analysis.sweep_spec import parse, run_factors
+from pam_arm_analysis.loop.simulate import simulate_batch
+from pam_arm_analysis.sweeps.sweep import chunk_ranges, sweep
+from pam_arm_analysis.sweeps.sweep_spec import parse, run_factors
 
 OVERHEAD_TARGET = 0.10
 

@@ -85,8 +85,8 @@ def cmd_lifecycle(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from pam_arm_analysis import metrics
-    from pam_arm_analysis.simulate import Scenario, simulate
+    from pam_arm_analysis.loop import metrics
+    from pam_arm_analysis.loop.simulate import Scenario, simulate
 
     params = _run_parameters(args)
     scenario = Scenario().with_parameters(params.get(PLANT_NODE), params.get(REFERENCE_NODE),
@@ -105,8 +105,8 @@ def cmd_demo(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from pam_arm_analysis.report import reproduce
-    from pam_arm_analysis.runs import read_run
+    from pam_arm_analysis.paper.report import reproduce
+    from pam_arm_analysis.loop.runs import read_run
 
     runs = {Path(b).name: read_run(Path(b)) for b in args.bags}
     out = reproduce(Path(args.output), runs=runs, progress=print)
@@ -159,14 +159,14 @@ def cmd_replay(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from pam_arm_analysis.sweep import OutputError, sweep
-    from pam_arm_analysis.sweep_spec import SpecError, load
+    from pam_arm_analysis.sweeps.sweep import OutputError, sweep
+    from pam_arm_analysis.sweeps.sweep_spec import SpecError, load
 
     maps = args.map or []
     try:
         spec = load(Path(args.spec))
         if maps:
-            from pam_arm_analysis.sweep_map import check_map
+            from pam_arm_analysis.sweeps.sweep_map import check_map
 
             for x, y, metric in maps:  # refused before anything runs, as the spec
                 check_map(spec, x, y, metric)
@@ -184,7 +184,7 @@ def cmd_sweep(args) -> int:
     if maps:
         import pyarrow.parquet as pq
 
-        from pam_arm_analysis.sweep_map import compute_map, write_map
+        from pam_arm_analysis.sweeps.sweep_map import compute_map, write_map
 
         rows = pq.read_table(table).to_pydict()
         for x, y, metric in maps:
@@ -195,9 +195,9 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    from pam_arm_analysis.sweep import OutputError
-    from pam_arm_analysis.tune import tune
-    from pam_arm_analysis.tune_spec import SpecError, load
+    from pam_arm_analysis.sweeps.sweep import OutputError
+    from pam_arm_analysis.sweeps.tune import tune
+    from pam_arm_analysis.sweeps.tune_spec import SpecError, load
 
     try:
         spec = load(Path(args.spec))

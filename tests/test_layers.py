@@ -104,7 +104,7 @@ def test_the_check_sees_a_wrong_import_inside_a_function(tmp_path):
     ("pam_arm_reference", "pam_arm_control.law", False),
     ("pam_arm_bag", "pam_arm_common.names", True),
     ("pam_arm_common", "pam_arm_sim.model", False),
-    ("pam_arm", "pam_arm_analysis.report", True),
+    ("pam_arm", "pam_arm_analysis.paper.report", True),
     ("pam_arm_analysis", "pam_arm.cli", False),
     ("pam_arm_sim", "numpy", True),
 ])

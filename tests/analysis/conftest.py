@@ -7,7 +7,7 @@ import functools
 
 import pytest
 
-from pam_arm_analysis.simulate import PAPER_SCENARIOS, Run, simulate
+from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, Run, simulate
 
 SCENARIOS = {scenario.name: scenario for scenario in PAPER_SCENARIOS}
 

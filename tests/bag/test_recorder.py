@@ -326,7 +326,7 @@ def test_replay_of_a_bad_file_is_one_line_and_a_failure(
 def test_replay_into_a_live_lockstep_controller_gives_the_recorded_delta_p(
         context, executor, spin_until, tmp_path, processes):
     from pam_arm import graph
-    from pam_arm_analysis.simulate import Scenario
+    from pam_arm_analysis.loop.simulate import Scenario
     from pam_arm_control.node import ControllerNode
 
     scenario = Scenario.paper("sta", "steps").with_parameters(plant={"duration": 0.3})

@@ -15,7 +15,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from pam_arm import graph
-from pam_arm_analysis.simulate import Scenario
+from pam_arm_analysis.loop.simulate import Scenario
 from pam_arm_common.names import PAPER_LAWS, PROFILES
 from pam_arm_common.ros import run
 

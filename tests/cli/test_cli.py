@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pam_arm import graph
-from pam_arm_analysis.simulate import Scenario, simulate
+from pam_arm_analysis.loop.simulate import Scenario, simulate
 
 PAM_ARM = [sys.executable, "-m", "pam_arm.cli"]
 

@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-from pam_arm_analysis.simulate import Scenario, simulate
+from pam_arm_analysis.loop.simulate import Scenario, simulate
 from pam_arm_control.controller import SlidingModeController
 from pam_arm_control.law import (
     ControllerConfig,

@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from pam_arm import graph
-from pam_arm_analysis.simulate import Scenario, simulate
+from pam_arm_analysis.loop.simulate import Scenario, simulate
 from pam_arm_common.diagnostics import OK, WARN
 from pam_arm_common.names import CONTROLLER_NODE
 from pam_arm_control.controller import SlidingModeController

@@ -10,7 +10,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 
 from pam_arm import graph
-from pam_arm_analysis.simulate import Scenario
+from pam_arm_analysis.loop.simulate import Scenario
 from pam_arm_common.diagnostics import DIAGNOSTICS, ERROR, OK, WARN
 from pam_arm_reference.node import ReferenceNode
 from pam_arm_sim.node import PlantNode

@@ -25,7 +25,7 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pam_arm import graph
-from pam_arm_analysis.simulate import Scenario
+from pam_arm_analysis.loop.simulate import Scenario
 from pam_arm_common.names import (
     CONTROLLER_NODE,
     DELTA_P,

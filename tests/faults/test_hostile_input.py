@@ -16,7 +16,7 @@ from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pam_arm import graph
-from pam_arm_analysis.simulate import Scenario, simulate
+from pam_arm_analysis.loop.simulate import Scenario, simulate
 from pam_arm_common.names import JOINT, PLANT_NODE
 from pam_arm_common.ros import LOOP_QOS
 from pam_arm_control.node import ControllerNode

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 
-from pam_arm_analysis.simulate import Scenario, simulate
+from pam_arm_analysis.loop.simulate import Scenario, simulate
 from pam_arm_common.names import CONTROLLER_NODE, REFERENCE_NODE
 from pam_arm_control.node import ControllerNode
 from pam_arm_reference.node import ReferenceNode

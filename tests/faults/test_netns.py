@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pam_arm_analysis.simulate import Scenario, simulate
+from pam_arm_analysis.loop.simulate import Scenario, simulate
 
 pytestmark = [pytest.mark.netns, pytest.mark.subprocess]
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from pam_arm_analysis import metrics
-from pam_arm_analysis.simulate import Scenario, simulate, simulate_batch
+from pam_arm_analysis.loop import metrics
+from pam_arm_analysis.loop.simulate import Scenario, simulate, simulate_batch
 from pam_arm_common.schema import from_parameters
 from pam_arm_sim.model import TABLE_2, TABLE_3, BatchModel, rk4_lag_step
 from pam_arm_sim.plant import BatchPlant, Plant, PlantConfig

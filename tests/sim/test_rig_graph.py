@@ -13,7 +13,7 @@ from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray
 
 from pam_arm import graph
-from pam_arm_analysis.simulate import Scenario, simulate
+from pam_arm_analysis.loop.simulate import Scenario, simulate
 from pam_arm_bag import BagReader
 from pam_arm_common.names import JOINT_STATES, PLANT_STATE, PLANT_STATE_FIELDS
 from pam_arm_common.ros import LOOP_QOS, run

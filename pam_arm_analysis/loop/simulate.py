@@ -1,0 +1,383 @@
+"""The closed loop offline: plant, reference and controller stepped in one loop. No ROS here.
+
+:func:`simulate` calls exactly what the three nodes call (``Plant.step``, the trajectory,
+``SlidingModeController.update``) in the order lockstep runs them: the ΔP for step k is
+computed from the state and the reference at t_k, then held over [t_k, t_k + dt]. A
+lockstep run of the node graph therefore gives the same floats. The controller sees what
+the plant's sensors measure (``Plant.q_m``, ``Plant.qdot_m``), as the controller node sees
+``joint_states``; the traces keep the truth beside it.
+
+:func:`simulate_batch` runs R parameter sets at once on numpy arrays (Monte Carlo): the same
+model, law and RK4 code, with the metrics accumulated on the fly instead of full traces.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from pam_arm_analysis.loop import metrics
+from pam_arm_common.names import (
+    CONTROLLER_NODE,
+    PAPER_LAWS,
+    PLANT_NODE,
+    PROFILES,
+    REFERENCE_NODE,
+    run_name,
+)
+from pam_arm_common.schema import from_parameters, to_parameters
+from pam_arm_common.simtime import seconds
+from pam_arm_control.controller import SlidingModeController, make_controller
+from pam_arm_control.law import ControllerConfig
+from pam_arm_reference.trajectories import ReferenceConfig, make_reference
+from pam_arm_sim.model import BatchModel, preset
+from pam_arm_sim.plant import BatchPlant, Plant, PlantConfig
+
+__all__ = ["Scenario", "Run", "simulate", "simulate_batch", "BatchResult", "PAPER_SCENARIOS",
+           "RIG_LEVELS", "RIG_CONTROLLER", "draw_factors"]
+
+#: Signals of a :class:`Run`, each an array over the controlled steps k = 0..N-1.
+SIGNALS = ("t", "q", "qdot", "tau", "q_d", "qdot_d", "qddot_d",
+           "e", "e_dot", "s", "u_eq", "u_sw", "delta_p", "applied",
+           "q_measured", "qdot_measured", "acting")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run depends on: the three nodes' parameters."""
+
+    plant: PlantConfig = PlantConfig(mode="lockstep")
+    reference: ReferenceConfig = ReferenceConfig()
+    controller: ControllerConfig = ControllerConfig()
+
+    @classmethod
+    def paper(cls, law: str, profile: str, **plant: object) -> "Scenario":
+        """One of the paper's four runs (section 4): q0 = 1 rad, 5 % uncertainty, dt = 1 ms,
+        sines for 100 s or steps for 60 s."""
+        duration = {"sines": 100.0, "steps": 60.0}[profile]
+        return cls(
+            plant=PlantConfig(mode="lockstep", duration=duration, **plant),
+            reference=ReferenceConfig(profile=profile),
+            controller=ControllerConfig(law=law),
+        )
+
+    def with_parameters(self, plant: dict | None = None, reference: dict | None = None,
+                        controller: dict | None = None) -> "Scenario":
+        """A copy with some ROS-named parameters changed, e.g. ``{"sta.gain": 3.0}``."""
+        return Scenario(
+            from_parameters(PlantConfig, plant or {}, self.plant),
+            from_parameters(ReferenceConfig, reference or {}, self.reference),
+            from_parameters(ControllerConfig, controller or {}, self.controller),
+        )
+
+    def parameters(self) -> dict:
+        """Node name → ROS-named parameters, as the nodes would declare them; empty arrays
+        are left out (ROS cannot type them, and they are the defaults)."""
+        configs = {PLANT_NODE: self.plant, REFERENCE_NODE: self.reference,
+                   CONTROLLER_NODE: self.controller}
+        return {node: {k: v for k, v in to_parameters(c).items() if v != ()}
+                for node, c in configs.items()}
+
+    @property
+    def name(self) -> str:
+        return run_name(self.controller.law, self.reference.profile)
+
+
+PAPER_SCENARIOS = tuple(Scenario.paper(law, profile)
+                        for profile in PROFILES for law in PAPER_LAWS)
+
+#: The rig beyond the paper in four levels, each the plant parameters added to a scenario:
+#: the paper's ideal actuator and sensors; valves that saturate at |ΔP| = P0 = 400 kPa (each
+#: muscle then stays within 0 … 800 kPa); that and a pressure lag of τ = 20 ms; all of that
+#: and a 12-bit encoder (2π/4096 rad) with noise of 1e-4 rad on q and 0.01 rad/s on q̇.
+RIG_LEVELS = {
+    "ideal": {},
+    "limit": {"delta_p_limit": 400.0},
+    "lag": {"delta_p_limit": 400.0, "pressure_time_constant": 0.02},
+    "sensors": {"delta_p_limit": 400.0, "pressure_time_constant": 0.02,
+                "position_resolution": 2 * math.pi / 4096, "position_noise": 1e-4,
+                "velocity_noise": 0.01},
+}
+
+#: The controller that knows the rig of each level (controller parameters beside
+#: :data:`RIG_LEVELS`): from the limit on it clips at the valves' 400 kPa with its integral
+#: conditioned; with the sensors it takes q̇ from the differentiator of the encoder's q, with
+#: L = 2 rad/s² (the rig study's scan: the smallest L that keeps the STA and the ASTA on its
+#: feasible scenarios, whose steps need more than the sines' 0.05 rad/s²).
+RIG_CONTROLLER = {
+    "ideal": {},
+    "limit": {"delta_p_limit": 400.0},
+    "lag": {"delta_p_limit": 400.0},
+    "sensors": {"delta_p_limit": 400.0, "velocity_source": "differentiator",
+                "differentiator.lipschitz": 2.0},
+}
+
+
+@dataclass
+class Run:
+    """Traces of one run over the controlled steps k = 0..N-1 (arrays of N floats).
+
+    t [s]; q, q_d, e [rad]; qdot, qdot_d, e_dot, s [rad/s]; qddot_d, u_eq, u_sw [rad/s²];
+    tau [N·m] at t_k with the ΔP acting then (as in the plant's JointState); delta_p [kPa] the
+    controller's command for step k; applied [kPa] what the plant held over step k (after
+    delay and saturation). q and qdot are the true state; q_measured, qdot_measured what the
+    sensors made of it (``joint_states``, what the controller saw: e, e_dot and s are the
+    controller's); acting [kPa] the ΔP_a the muscles made at t_k (``plant_state``'s
+    ``delta_p_applied``). Runs read back from a bag may lack the last three (None).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    tau: np.ndarray
+    q_d: np.ndarray
+    qdot_d: np.ndarray
+    qddot_d: np.ndarray
+    e: np.ndarray
+    e_dot: np.ndarray
+    s: np.ndarray
+    u_eq: np.ndarray
+    u_sw: np.ndarray
+    delta_p: np.ndarray
+    applied: np.ndarray
+    q_measured: np.ndarray = field(default=None)
+    qdot_measured: np.ndarray = field(default=None)
+    acting: np.ndarray = field(default=None)
+    law: np.ndarray = field(default=None)  #: the law's index in names.LAWS, per step
+    #: the super-twisting integral z [rad/s²] after step k's update (0 for the CSMC): how far
+    #: it winds up while the actuator saturates (``controller_state``'s ``sta_z``)
+    integral: np.ndarray = field(default=None)
+    parameters: dict = field(default_factory=dict)  #: node → ROS parameters of the run
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+
+
+def simulate(scenario: Scenario, steps: int | None = None,
+             progress: Callable[[int, int], None] | None = None,
+             on_step: Callable[[int, SlidingModeController, Plant], None] | None = None) -> Run:
+    """Run the closed loop of ``scenario`` for ``steps`` steps (default: its duration).
+
+    ``progress(k, steps)`` is called every 1000 steps; ``on_step(k, controller, plant)``
+    before each step, e.g. to swap the law mid-run as a parameter change would.
+    """
+    cfg = scenario
+    n = cfg.plant.steps if steps is None else steps
+    if n <= 0:
+        raise ValueError(f"steps = {n}: give a duration > 0 or a number of steps")
+    plant = Plant.from_config(cfg.plant)
+    reference = make_reference(cfg.reference)
+    controller = make_controller(cfg.controller, preset(cfg.controller.model))
+    dt, dt_ns = plant.dt, plant.dt_ns
+    out = {name: [0.0] * n for name in SIGNALS if name != "tau"}
+    law = [0] * n
+    integral = [0.0] * n
+    t_, q_, qdot_ = out["t"], out["q"], out["qdot"]
+    qd_, qdd_, qddd_ = out["q_d"], out["qdot_d"], out["qddot_d"]
+    e_, ed_, s_, ueq_, usw_, dp_, ap_ = (out[k] for k in
+                                         ("e", "e_dot", "s", "u_eq", "u_sw", "delta_p", "applied"))
+    qm_, qdm_, act_ = out["q_measured"], out["qdot_measured"], out["acting"]
+    # Without sensors or lag these traces follow from the others (after the loop): the
+    # paper's loop then does no more per step than before the rig existed. An on_step hook
+    # may change the sensors mid-run: then every trace is recorded.
+    sensing = plant.sensing or on_step is not None
+    lagging = bool(plant.time_constant)
+    update = controller.update
+    step_dt = 0.0  # time since the previous control step, as the controller node sees it
+    for k in range(n):
+        if on_step is not None:
+            on_step(k, controller, plant)
+        t = seconds(k * dt_ns)
+        q_m, qdot_m = plant.q_m, plant.qdot_m
+        r, rd, rdd = reference(t)
+        e, ed, s, ueq, usw, dp = update(q_m, qdot_m, r, rd, rdd, step_dt)
+        step_dt = dt
+        t_[k] = t
+        q_[k] = q_m
+        qdot_[k] = qdot_m
+        if sensing:
+            q_[k] = plant.q
+            qdot_[k] = plant.qdot
+            qm_[k] = q_m
+            qdm_[k] = qdot_m
+        if lagging:
+            act_[k] = plant.pressure
+        qd_[k] = r
+        qdd_[k] = rd
+        qddd_[k] = rdd
+        e_[k] = e
+        ed_[k] = ed
+        s_[k] = s
+        ueq_[k] = ueq
+        usw_[k] = usw
+        dp_[k] = dp
+        law[k] = controller.law.code
+        integral[k] = controller.law.integral
+        plant.step(dp)
+        ap_[k] = plant.applied
+        if progress is not None and k % 1000 == 0:
+            progress(k, n)
+    if progress is not None:
+        progress(n, n)
+    arrays = {name: np.asarray(values) for name, values in out.items()}
+    if not sensing:
+        arrays["q_measured"], arrays["qdot_measured"] = arrays["q"], arrays["qdot"]
+    if not lagging:  # the ΔP held over the step just ended, 0 before the first
+        arrays["acting"] = np.concatenate(([0.0], arrays["applied"][:-1]))
+    # τ at t_k with the ΔP acting then, as the plant node publishes it; on arrays after the
+    # loop, since nothing in the loop needs it.
+    arrays["tau"] = BatchModel(plant.model, np.ones((8, 1))).torque(arrays["q"], arrays["qdot"],
+                                                                    arrays["acting"])
+    return Run(**arrays, law=np.asarray(law, dtype=np.int8), integral=np.asarray(integral),
+               parameters=cfg.parameters())
+
+
+@dataclass
+class BatchResult:
+    """Per-run metrics of a Monte Carlo batch, each an array of R values.
+
+    factors : (8, R) the δ_i scale of each run; rms_error, max_error [rad] of the true
+    q − q_d after ``settle``;
+    total_variation [kPa/s] of ΔP; peak_delta_p [kPa]; over_p0 [s] with |ΔP| > P0;
+    peak_integral [rad/s²] the largest |z| of the super-twisting integral (its windup).
+    """
+
+    factors: np.ndarray
+    settle: float
+    rms_error: np.ndarray
+    max_error: np.ndarray
+    total_variation: np.ndarray
+    peak_delta_p: np.ndarray
+    over_p0: np.ndarray
+    peak_integral: np.ndarray = None
+    #: with ``every_metric``: each run's :class:`~pam_arm_analysis.loop.metrics.Metrics`, as
+    #: ``pam-arm simulate`` computes them from the run's traces
+    metrics: tuple = ()
+
+    def summary(self) -> dict:
+        """Median, 95th percentile and worst of each metric over the runs."""
+        out = {}
+        for name in ("rms_error", "max_error", "total_variation", "peak_delta_p", "over_p0"):
+            v = getattr(self, name)
+            out[name] = {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)),
+                         "max": float(np.max(v))}
+        return out
+
+
+def draw_factors(runs: int, uncertainty: float, seed: int = 0) -> np.ndarray:
+    """(8, R) scale factors: each δ_i of each run drawn uniformly within ±uncertainty."""
+    rng = np.random.default_rng(seed)
+    return 1.0 + uncertainty * rng.uniform(-1.0, 1.0, size=(8, runs))
+
+
+def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
+                   factors: np.ndarray | None = None, settle: float = 10.0,
+                   p0: float = 400.0, steps: int | None = None,
+                   progress: Callable[[int, int], None] | None = None,
+                   every_metric: bool = False) -> BatchResult:
+    """R closed loops at once, each with its own true plant, for Monte Carlo studies.
+
+    Each run's δ_i is the plant's nominal δ_i times ``factors[i, run]`` (by default drawn
+    within ±``plant.uncertainty`` from ``seed``); the controller cancels the f0 of its own
+    ``model``, as in :func:`simulate`. The commands go through the plant's own input path
+    (:class:`~pam_arm_sim.plant.BatchPlant`: refusal, delay, saturation, lag); the controller
+    sees the measured state, the errors are scored on the true one.
+
+    ``every_metric`` also keeps the runs' traces (7 arrays of steps × R floats: mind the
+    memory) and returns each run's full :func:`~pam_arm_analysis.loop.metrics.compute` in
+    ``metrics``, spectra and step responses included.
+    """
+    cfg = scenario
+    n = cfg.plant.steps if steps is None else steps
+    if factors is None:
+        factors = draw_factors(runs, cfg.plant.uncertainty, seed)
+    plant = BatchPlant.from_config(cfg.plant, factors)
+    runs = len(plant.q)
+    controller = make_controller(cfg.controller,
+                                 BatchModel(preset(cfg.controller.model), np.ones((8, 1))))
+    reference = make_reference(cfg.reference)
+    dt, dt_ns = plant.dt, plant.dt_ns
+    sq_err = np.zeros(runs)
+    max_err = np.zeros(runs)
+    tv = np.zeros(runs)
+    peak = np.zeros(runs)
+    over = np.zeros(runs)
+    peak_z = np.zeros(runs)
+    previous = None
+    settled = 0
+    traces = _Traces(n, runs) if every_metric else None
+    for k in range(n):
+        t = seconds(k * dt_ns)
+        r, rd, rdd = reference(t)
+        q, qdot, acting = plant.q, plant.qdot, plant.acting  # the truth at t_k
+        e, _, s, _, _, dp = controller.update(plant.q_m, plant.qdot_m, r, rd, rdd,
+                                              dt if k else 0.0)
+        if t >= settle:
+            abs_e = np.abs(plant.q - r)
+            sq_err += abs_e * abs_e
+            np.maximum(max_err, abs_e, out=max_err)
+            settled += 1
+        abs_dp = np.abs(dp)
+        np.maximum(peak, abs_dp, out=peak)
+        over += abs_dp > p0
+        np.maximum(peak_z, np.abs(controller.law.integral), out=peak_z)
+        if previous is not None:
+            tv += np.abs(dp - previous)
+        previous = dp
+        plant.step(dp)
+        if traces is not None:
+            traces.record(k, t, q, qdot, r, e, s, dp, plant.applied, acting)
+        if progress is not None and k % 1000 == 0:
+            progress(k, n)
+    if progress is not None:
+        progress(n, n)
+    duration = n * dt
+    found = () if traces is None else traces.metrics(cfg.plant.model, factors, settle, p0)
+    return BatchResult(
+        factors=np.asarray(factors, dtype=float),
+        settle=settle,
+        rms_error=np.sqrt(sq_err / max(settled, 1)),
+        max_error=max_err,
+        total_variation=tv / duration,
+        peak_delta_p=peak,
+        over_p0=over * dt,
+        peak_integral=peak_z,
+        metrics=found,
+    )
+
+
+class _Traces:
+    """The traces of a batch, step by step, and each run's metrics from them afterwards."""
+
+    def __init__(self, steps: int, runs: int) -> None:
+        self.t = np.zeros(steps)
+        self.q_d = np.zeros(steps)
+        self.signals = {name: np.zeros((steps, runs))
+                        for name in ("q", "qdot", "e", "s", "delta_p", "applied", "acting")}
+
+    def record(self, k: int, t, q, qdot, q_d, e, s, delta_p, applied, acting) -> None:
+        self.t[k], self.q_d[k] = t, q_d
+        for name, value in (("q", q), ("qdot", qdot), ("e", e), ("s", s),
+                            ("delta_p", delta_p), ("applied", applied), ("acting", acting)):
+            self.signals[name][k] = value
+
+    def metrics(self, model: str, factors: np.ndarray, settle: float, p0: float) -> tuple:
+        """Each run's :func:`metrics.compute`, its τ computed as :func:`simulate` does (eq.
+        1-2 with the ΔP acting at t_k) with that run's true plant."""
+        nominal = preset(model)
+        sig = self.signals
+        out = []
+        for j in range(sig["q"].shape[1]):
+            true = BatchModel(nominal, np.asarray(factors)[:, [j]])
+            tau = true.torque(sig["q"][:, j], sig["qdot"][:, j], sig["acting"][:, j])
+            run = Run(t=self.t, q=sig["q"][:, j], qdot=sig["qdot"][:, j], tau=tau,
+                      q_d=self.q_d, qdot_d=None, qddot_d=None, e=sig["e"][:, j],
+                      e_dot=None, s=sig["s"][:, j], u_eq=None, u_sw=None,
+                      delta_p=sig["delta_p"][:, j], applied=sig["applied"][:, j],
+                      acting=sig["acting"][:, j])
+            out.append(metrics.compute(run, settle=settle, p0=p0))
+        return tuple(out)
