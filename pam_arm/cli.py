@@ -158,9 +158,21 @@ def cmd_replay(args) -> int:
     return replay(args.options)
 
 
+def _sweep_error(exc, spec: str) -> int:
+    """One ``error:`` line for an error of a sweep or a tuning: 2 for a mistake in what was
+    given (the spec, an option, the output folder), 1 for what is missing around it (a
+    scheduler that does not answer, an extra not installed)."""
+    from pam_arm_analysis.sweeps.errors import ExtraMissing, SchedulerError, SpecError
+
+    print(f"error: {spec}: {exc}" if isinstance(exc, SpecError) else f"error: {exc}",
+          file=sys.stderr)
+    return 1 if isinstance(exc, (SchedulerError, ExtraMissing)) else 2
+
+
 def cmd_sweep(args) -> int:
-    from pam_arm_analysis.sweeps.sweep import OutputError, sweep
-    from pam_arm_analysis.sweeps.sweep_spec import SpecError, load
+    from pam_arm_analysis.sweeps.errors import SweepError
+    from pam_arm_analysis.sweeps.sweep import sweep
+    from pam_arm_analysis.sweeps.sweep_spec import load
 
     maps = args.map or []
     try:
@@ -172,10 +184,8 @@ def cmd_sweep(args) -> int:
                 check_map(spec, x, y, metric)
         table = sweep(spec, Path(args.output), workers=args.workers, chunk_size=args.chunk_size,
                       scheduler=args.scheduler, dask_local=args.dask_local)
-    except (SpecError, OutputError) as exc:
-        print(f"error: {args.spec if isinstance(exc, SpecError) else args.output}: {exc}",
-              file=sys.stderr)
-        return 2
+    except SweepError as exc:
+        return _sweep_error(exc, args.spec)
     except KeyboardInterrupt:
         print(f"interrupted: the chunks written are kept in {args.output}; run the same "
               "command again to resume", file=sys.stderr)
@@ -195,27 +205,25 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    from pam_arm_analysis.sweeps.sweep import OutputError
+    from pam_arm_analysis.sweeps.errors import SweepError
     from pam_arm_analysis.sweeps.tune import tune
-    from pam_arm_analysis.sweeps.tune_spec import SpecError, load
+    from pam_arm_analysis.sweeps.tune_output import REPORT, summary
+    from pam_arm_analysis.sweeps.tune_spec import load
 
     try:
         spec = load(Path(args.spec))
         result = tune(spec, Path(args.output), workers=args.workers, scheduler=args.scheduler,
                       dask_local=args.dask_local)
-    except SpecError as exc:
-        print(f"error: {args.spec}: {exc}", file=sys.stderr)
-        return 2
-    except OutputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except SweepError as exc:
+        return _sweep_error(exc, args.spec)
     except KeyboardInterrupt:
-        print("interrupted: nothing written (a tuning does not resume)", file=sys.stderr)
+        kept = (Path(args.output) / REPORT).exists()
+        print("interrupted: " + (f"the candidates evaluated so far and the best of them are in "
+                                 f"{args.output} (a tuning does not resume)" if kept else
+                                 "before the optimizer started: nothing written"),
+              file=sys.stderr)
         return 130
-    best, paper = result.best, result.paper
-    gains = ", ".join(f"{key.partition(':')[2]} = {best[key]:.6g}" for key in spec.keys)
-    print(f"{len(result.rows) - 1} candidates: {gains}; cost {best['cost']:.6g} (the paper's "
-          f"gains {paper['cost']:.6g}); {Path(args.output) / 'tune.md'}")
+    print(summary(result, Path(args.output)))
     return 0
 
 

@@ -7,6 +7,10 @@ offline simulator and the command line build configs through it. A :class:`Confi
 the rules that tie fields together (:meth:`Config.check`). A bad value raises
 :class:`ValueError` ``"name = value: rule"``, so that a node can refuse it with that reason
 and keep the old value.
+
+The checks that say so (:func:`refuse`, :func:`require`, :func:`finite`, :func:`integer`) are
+the one vocabulary of validation in the project: the sweep and tune specs use them too, with
+an ``error`` class of their own.
 """
 
 from __future__ import annotations
@@ -15,11 +19,11 @@ import dataclasses
 import math
 import numbers
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, NoReturn
 
 __all__ = ["Spec", "Config", "parameter", "wait_for_parameter", "realtime_priority_parameter",
            "specs", "spec",
-           "from_parameters", "to_parameters", "require", "finite"]
+           "from_parameters", "to_parameters", "refuse", "require", "finite", "integer"]
 
 #: Type names as ROS says them (``ros2 param describe``), by the Python type of a value.
 KINDS = {bool: "bool", int: "integer", float: "double", str: "string"}
@@ -101,12 +105,8 @@ class Spec:
             return finite(self.name, value, low=self.low, low_open=self.low_open,
                           high=self.high, high_open=self.high_open)
         if kind is int:
-            require(isinstance(value, numbers.Integral) and not isinstance(value, bool),
-                    self.name, value, "must be an integer")
-            value = int(value)
-            ok = _within(value, self.low, self.low_open, self.high, self.high_open)
-            require(ok, self.name, value, "must be " + self.bounds)
-            return value
+            return integer(self.name, value, low=self.low, low_open=self.low_open,
+                           high=self.high, high_open=self.high_open)
         require(isinstance(value, kind), self.name, value, f"must be a {KINDS[kind]}")
         if self.choices:
             require(value in self.choices, self.name, value,
@@ -215,19 +215,43 @@ def to_parameters(config: Any) -> dict[str, Any]:
     return {s.name: getattr(config, s.field) for s in specs(type(config))}
 
 
-def require(ok: bool, name: str, value: Any, rule: str) -> None:
-    """Raise ``ValueError("name = value: rule")`` unless ``ok``."""
+def refuse(where: str, message: str, error: type[Exception] = ValueError) -> NoReturn:
+    """Raise ``error("where: message")``: what is wrong, after where it is (a key, a
+    parameter), for what is not one value against its rule (an unknown key, a rule between
+    keys, another check's message given a place)."""
+    raise error(f"{where}: {message}")
+
+
+def require(ok: bool, name: str, value: Any, rule: str,
+            error: type[Exception] = ValueError) -> None:
+    """Raise ``error("name = value: rule")`` unless ``ok``."""
     if not ok:
-        raise ValueError(f"{name} = {value!r}: {rule}")
+        refuse(f"{name} = {value!r}", rule, error)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def finite(name: str, value: Any, *, low: float | None = None, low_open: bool = False,
-           high: float | None = None, high_open: bool = False) -> float:
-    """``value`` as a float, checked finite and within the bounds; ValueError otherwise."""
-    is_number = isinstance(value, numbers.Real) and not isinstance(value, bool)
-    require(is_number, name, value, "must be a number")
+           high: float | None = None, high_open: bool = False,
+           error: type[Exception] = ValueError) -> float:
+    """``value`` as a float, checked finite and within the bounds; ``error`` otherwise."""
+    require(_is_number(value), name, value, "must be a number", error)
     value = float(value)
     bounds = _bounds(low, low_open, high, high_open)
     ok = math.isfinite(value) and _within(value, low, low_open, high, high_open)
-    require(ok, name, value, "must be finite" + (f" and {bounds}" if bounds else ""))
+    require(ok, name, value, "must be finite" + (f" and {bounds}" if bounds else ""), error)
+    return value
+
+
+def integer(name: str, value: Any, *, low: float | None = None, low_open: bool = False,
+            high: float | None = None, high_open: bool = False,
+            error: type[Exception] = ValueError) -> int:
+    """``value`` as an int (a bool is not one), within the bounds; ``error`` otherwise."""
+    require(isinstance(value, numbers.Integral) and not isinstance(value, bool), name, value,
+            "must be an integer", error)
+    value = int(value)
+    ok = _within(value, low, low_open, high, high_open)
+    require(ok, name, value, "must be " + _bounds(low, low_open, high, high_open), error)
     return value

@@ -10,23 +10,39 @@ a process pool or a Dask worker can run. Results never depend on where a task ra
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Callable, Iterator, Sequence
 
-from pam_arm_analysis.sweeps.sweep_spec import SpecError
+from pam_arm_analysis.sweeps.errors import ExtraMissing, SchedulerError, SpecError
+from pam_arm_common.schema import require
 
-__all__ = ["Engine", "check_counts", "progress_reporter"]
+__all__ = ["Engine", "check_counts", "need_extra", "progress_reporter", "CONNECT_TIMEOUT"]
+
+#: Seconds to reach a Dask scheduler before giving up (distributed's own default is 30 s);
+#: a scheduler on the network answers well within this.
+CONNECT_TIMEOUT = 5.0
+
+
+def need_extra(what: str, modules: tuple[str, ...]) -> None:
+    """ExtraMissing, naming the extra to install, unless every module imports."""
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            raise ExtraMissing(f"{what} needs {name}, of the sweep extra: "
+                               "pip install 'pam-arm[sweep]'") from None
 
 
 def check_counts(**options) -> None:
     """SpecError unless every option given (not None) is an integer >= 1; the options are
     named as on the command line (``workers`` → ``--workers``)."""
     for name, value in options.items():
-        if value is not None and not (isinstance(value, int) and not isinstance(value, bool)
-                                      and value >= 1):
-            raise SpecError(f"--{name.replace('_', '-')} = {value!r}: must be an integer >= 1")
+        ok = value is None or (isinstance(value, int) and not isinstance(value, bool)
+                               and value >= 1)
+        require(ok, f"--{name.replace('_', '-')}", value, "must be an integer >= 1", SpecError)
 
 
 class Engine:
@@ -45,7 +61,17 @@ class Engine:
         self._pool = None
 
     def __enter__(self) -> "Engine":
+        if self.dask and self._client is None:
+            # Connected now, so that an unreachable scheduler is said before anything runs.
+            self._client, self._owned = _dask_client(self._scheduler, self._dask_local)
         return self
+
+    @property
+    def slots(self) -> int:
+        """How many tasks run at once: the local workers, or the Dask workers' threads."""
+        if self.dask and self._client is not None:
+            return max(1, sum(self._client.nthreads().values()))
+        return self.workers
 
     def __exit__(self, *exc) -> None:
         self.close()
@@ -114,7 +140,12 @@ def _dask_client(scheduler: str | None, dask_local: int | None):
     from distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler), None
+        try:
+            return Client(scheduler, timeout=CONNECT_TIMEOUT), None
+        except (OSError, TimeoutError) as exc:
+            raise SchedulerError(f"--scheduler {scheduler}: no Dask scheduler answered within "
+                                 f"{CONNECT_TIMEOUT:g} s ({exc}): start one there, or check "
+                                 "the address") from None
     cluster = LocalCluster(n_workers=dask_local, threads_per_worker=1, host="127.0.0.1",
                            dashboard_address=None)
     return Client(cluster), cluster

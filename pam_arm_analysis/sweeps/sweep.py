@@ -37,13 +37,14 @@ import numpy as np
 import yaml
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.sweeps.engine import Engine, check_counts, progress_reporter
 from pam_arm_analysis.loop.simulate import BatchResult, simulate, simulate_batch
+from pam_arm_analysis.sweeps.engine import Engine, check_counts, need_extra, progress_reporter
+from pam_arm_analysis.sweeps.errors import OutputError
 from pam_arm_analysis.sweeps.sweep_spec import SweepSpec, run_factors
 from pam_arm_sim.plant import StateOutOfRange
 
 __all__ = ["METRICS", "BATCH_METRICS", "FACTORS", "metric_names", "run_chunk", "sweep",
-           "chunk_ranges", "package_versions", "OutputError", "DEFAULT_CHUNK"]
+           "chunk_ranges", "package_versions", "DEFAULT_CHUNK"]
 
 #: The metrics simulate_batch accumulates on the fly (spec ``metrics: batch``), those that
 #: ``pam-arm simulate`` computes too (its ``peak_integral`` is not among them).
@@ -64,10 +65,6 @@ DEFAULT_CHUNK = 256
 CHUNKS = "chunks"
 MANIFEST = "manifest.yaml"
 TABLE = "runs.parquet"
-
-
-class OutputError(RuntimeError):
-    """The output folder holds something a sweep must not overwrite."""
 
 
 def metric_names(spec: SweepSpec) -> tuple[str, ...]:
@@ -260,6 +257,9 @@ def sweep(spec: SweepSpec, output: Path, workers: int | None = None, chunk_size:
     """
     chunk_size = DEFAULT_CHUNK if chunk_size is None else chunk_size
     check_counts(chunk_size=chunk_size)
+    dask = bool(client is not None or scheduler or dask_local)
+    need_extra("pam-arm sweep", ("pyarrow",) + (("tqdm",) if progress is True else ())
+               + (("distributed",) if dask else ()))
     output = Path(output)
     with Engine(workers, scheduler, dask_local, client) as engine:
         _prepare(spec, output, package_versions(("dask", "distributed") if engine.dask else ()))

@@ -22,7 +22,8 @@ from matplotlib.figure import Figure
 from matplotlib.image import AxesImage
 
 from pam_arm_analysis.sweeps.sweep import metric_names
-from pam_arm_analysis.sweeps.sweep_spec import SpecError, SweepSpec
+from pam_arm_analysis.sweeps.errors import SpecError
+from pam_arm_analysis.sweeps.sweep_spec import SweepSpec
 
 __all__ = ["Map", "check_map", "compute_map", "write_map", "map_stem", "heatmap"]
 

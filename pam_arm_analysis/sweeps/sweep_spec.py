@@ -32,24 +32,28 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
-import numbers
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 import yaml
 
 from pam_arm_common.names import CONTROLLER_NODE, PLANT_NODE, PROFILES, REFERENCE_NODE
-from pam_arm_common.schema import from_parameters, specs, to_parameters
+from pam_arm_common import yaml_numbers
+from pam_arm_common.schema import finite, from_parameters, refuse, specs, to_parameters
+from pam_arm_common.schema import integer as schema_integer
+from pam_arm_common.schema import require as schema_require
 from pam_arm_control.law import ControllerConfig
 from pam_arm_reference.trajectories import ReferenceConfig
 from pam_arm_sim.plant import PlantConfig
 
 from pam_arm_analysis.loop.simulate import Scenario, simulate_batch
+from pam_arm_analysis.sweeps.errors import SpecError
 
-__all__ = ["SweepSpec", "SpecError", "NODES", "load", "parse", "parse_runs", "check_point",
-           "check_value", "parameter_key", "fail", "integer", "number", "read", "run_generator",
-           "run_factors"]
+__all__ = ["SweepSpec", "NODES", "load", "parse", "parse_runs", "check_point",
+           "check_value", "parameter_key", "fail", "integer", "number", "require", "read",
+           "run_generator", "run_factors"]
 
 #: The nodes whose parameters a sweep sets, and the config class that checks them.
 NODES = {PLANT_NODE: PlantConfig, REFERENCE_NODE: ReferenceConfig,
@@ -67,30 +71,26 @@ DEFAULT_SETTLE = inspect.signature(simulate_batch).parameters["settle"].default
 MAX_SPREAD = next(s.high for s in specs(PlantConfig) if s.name == "uncertainty")
 
 
-class SpecError(ValueError):
-    """A spec that cannot run; the message starts with the offending key."""
-
-
-def fail(key: str, message: str) -> None:
-    """Raise SpecError ``"key: message"``."""
-    raise SpecError(f"{key}: {message}")
+def fail(key: str, message: str) -> NoReturn:
+    """Raise SpecError ``"key: message"`` (:func:`pam_arm_common.schema.refuse`)."""
+    refuse(key, message, SpecError)
 
 
 def integer(key: str, value, low: int) -> int:
-    """``value`` as an int >= ``low``; SpecError naming ``key`` otherwise."""
-    if not (isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= low):
-        fail(key, f"{value!r}: must be an integer >= {low}")
-    return int(value)
+    """``value`` as an int >= ``low``; SpecError ``"key = value: rule"`` otherwise."""
+    return schema_integer(key, value, low=low, error=SpecError)
 
 
-def number(key: str, value, low: float, high: float, high_open: bool = False) -> float:
-    """``value`` as a float in [low, high] ([low, high) with ``high_open``); SpecError naming
-    ``key`` otherwise."""
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) \
-        and low <= value and (value < high if high_open else value <= high)
-    if not ok:
-        fail(key, f"{value!r}: must be a number in [{low:g}, {high:g}{')' if high_open else ']'}")
-    return float(value)
+def number(key: str, value, low: float | None = None, high: float | None = None,
+           high_open: bool = False) -> float:
+    """``value`` as a finite float in [low, high] ([low, high) with ``high_open``; a bound
+    None is none); SpecError ``"key = value: rule"`` otherwise."""
+    return finite(key, value, low=low, high=high, high_open=high_open, error=SpecError)
+
+
+def require(ok: bool, key: str, value, rule: str) -> None:
+    """SpecError ``"key = value: rule"`` unless ``ok``."""
+    schema_require(ok, key, value, rule, SpecError)
 
 
 def _plain(value):
@@ -178,24 +178,19 @@ def run_factors(spec: SweepSpec, runs: np.ndarray, uncertainty: float) -> np.nda
 
 
 def _scenario_keys(raw) -> tuple[str, float, float]:
-    if not isinstance(raw, dict):
-        fail("scenario", f"{raw!r}: must be a mapping with {', '.join(SCENARIO_KEYS)}")
+    require(isinstance(raw, dict), "scenario", raw,
+            f"must be a mapping with {', '.join(SCENARIO_KEYS)}")
     for key in raw:
         if key not in SCENARIO_KEYS:
             fail(f"scenario.{key}", f"unknown key: known are {', '.join(SCENARIO_KEYS)}")
     profile = raw.get("profile", "sines")
-    if profile not in PROFILES:
-        fail("scenario.profile", f"{profile!r}: must be one of {', '.join(PROFILES)}")
-    numbers_ = {}
-    for key, default in (("duration", DEFAULT_DURATION[profile]), ("settle", DEFAULT_SETTLE)):
-        value = raw.get(key, default)
-        ok = isinstance(value, numbers.Real) and not isinstance(value, bool) \
-            and math.isfinite(value) and value >= 0.0 and (key == "settle" or value > 0.0)
-        if not ok:
-            fail(f"scenario.{key}", f"{value!r}: must be a finite number "
-                 + ("> 0 [s]" if key == "duration" else ">= 0 [s]"))
-        numbers_[key] = float(value)
-    return profile, numbers_["duration"], numbers_["settle"]
+    require(profile in PROFILES, "scenario.profile", profile,
+            f"must be one of {', '.join(PROFILES)}")
+    duration = finite("scenario.duration", raw.get("duration", DEFAULT_DURATION[profile]),
+                      low=0.0, low_open=True, error=SpecError)
+    settle = finite("scenario.settle", raw.get("settle", DEFAULT_SETTLE), low=0.0,
+                    error=SpecError)
+    return profile, duration, settle
 
 
 #: Plant parameters whose nonzero values a sweep refuses (see :func:`_check_value`).
@@ -239,14 +234,13 @@ def parameter_key(key, section: str = "grid") -> tuple[str, str]:
 def _base(raw, scenario_keys) -> dict:
     if raw is None:
         return {}
-    if not isinstance(raw, dict):
-        fail("base", f"{raw!r}: must map node names to their parameters")
+    require(isinstance(raw, dict), "base", raw, "must map node names to their parameters")
     out: dict = {}
     for node, values in raw.items():
         if node not in NODES:
             fail(f"base.{node}", f"unknown node: known are {', '.join(NODES)}")
-        if not isinstance(values, dict):
-            fail(f"base.{node}", f"{values!r}: must map parameter names to values")
+        require(isinstance(values, dict), f"base.{node}", values,
+                "must map parameter names to values")
         known = [s.name for s in specs(NODES[node])]
         for name, value in values.items():
             if name not in known:
@@ -264,8 +258,8 @@ def _grid(raw, base: dict, scenario_keys) -> tuple:
         node, name = parameter_key(key)
         if name in base.get(node, {}):
             fail(f"grid: {key}", "also set in base: give it in one place")
-        if not isinstance(values, list) or not values:
-            fail(f"grid: {key}", f"{values!r}: must be a non-empty list of values")
+        require(isinstance(values, list) and bool(values), f"grid: {key}", values,
+                "must be a non-empty list of values")
         checked = tuple(check_value(f"grid: {key}[{i}]", node, name, v, base, scenario_keys)
                         for i, v in enumerate(values))
         out.append((key, checked))
@@ -285,8 +279,7 @@ def parse_runs(raw: dict, metrics: str = METRIC_SETS[0]) -> SweepSpec:
     if spread and not draws:
         fail("spread", f"{spread!r} with draws: 0 draws nothing: give draws > 0 or no spread")
     chosen = raw.get("metrics", metrics)
-    if chosen not in METRIC_SETS:
-        fail("metrics", f"{chosen!r}: must be one of {', '.join(METRIC_SETS)}")
+    require(chosen in METRIC_SETS, "metrics", chosen, f"must be one of {', '.join(METRIC_SETS)}")
     return SweepSpec(*scenario_keys, base=base, grid=(), draws=draws, spread=spread, seed=seed,
                      metrics=chosen)
 
@@ -308,8 +301,7 @@ def check_point(spec: SweepSpec, point: int, where: str) -> None:
 def parse(raw) -> SweepSpec:
     """A :class:`SweepSpec` from a spec's mapping; :class:`SpecError` naming the key that is
     wrong otherwise, every grid point included (cross-parameter rules)."""
-    if not isinstance(raw, dict):
-        raise SpecError(f"spec: {raw!r}: must be a mapping with {', '.join(TOP_KEYS)}")
+    require(isinstance(raw, dict), "spec", raw, f"must be a mapping with {', '.join(TOP_KEYS)}")
     for key in raw:
         if key not in TOP_KEYS:
             fail(str(key), f"unknown key: known are {', '.join(TOP_KEYS)}")
@@ -325,7 +317,7 @@ def parse(raw) -> SweepSpec:
 def read(path: Path):
     """A spec file's YAML, not yet checked; SpecError if it cannot be read."""
     try:
-        return yaml.safe_load(Path(path).read_text())
+        return yaml_numbers.load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise SpecError(f"spec: cannot read {path}: {exc}") from None
 

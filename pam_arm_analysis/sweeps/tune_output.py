@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,11 +30,11 @@ from matplotlib.figure import Figure
 
 from pam_arm_analysis.formatting import fmt, table
 from pam_arm_analysis.sweeps.sweep import metric_names
-from pam_arm_analysis.sweeps.tune import STATS, TuneResult, score
+from pam_arm_analysis.sweeps.tune_spec import STATS, TuneSpec, score
 from pam_arm_common.names import CONTROLLER_NODE
 
-__all__ = ["write", "pareto_front", "params_text", "TABLE", "FRONT_FIGURE", "FRONT_TABLE",
-           "PARAMS", "REPORT"]
+__all__ = ["TuneResult", "write", "summary", "pareto_front", "params_text", "TABLE",
+           "FRONT_FIGURE", "FRONT_TABLE", "PARAMS", "REPORT"]
 
 TABLE = "evaluations.parquet"
 FRONT_FIGURE = "pareto.png"
@@ -42,6 +43,38 @@ PARAMS = "tuned.yaml"
 REPORT = "tune.md"
 #: The front's two axes: tracking and chattering.
 TRACKING, CHATTERING = "rms_error", "total_variation"
+
+
+@dataclass
+class TuneResult:
+    """What a tuning found: every row (the baseline, the paper's gains, first), which one was
+    chosen, the optimizer's account."""
+
+    spec: TuneSpec
+    rows: list  #: one dict per evaluation, in evaluation order; rows[0] = the paper's gains
+    chosen: int  #: index in ``rows`` of the chosen gains: 0 when nothing beat the paper's
+    message: str  #: the optimizer's, or how it was interrupted
+    generations: int
+    versions: dict
+    checked: int = 0  #: candidates scored to check the bounds (not in ``rows``)
+
+    @property
+    def paper(self) -> dict:
+        return self.rows[0]
+
+    @property
+    def best(self) -> dict:
+        return self.rows[self.chosen]
+
+    @property
+    def improved(self) -> bool:
+        """Whether a candidate beat the paper's gains (else they are the ones chosen)."""
+        return self.chosen != 0
+
+    @property
+    def scored(self) -> int:
+        """Every candidate scored: the rows and the bounds checked (the progress bar's)."""
+        return len(self.rows) + self.checked
 
 
 def pareto_front(x, y) -> list[int]:
@@ -126,8 +159,12 @@ def params_text(result: TuneResult) -> str:
     values = {k: v for k, v in spec.runs.to_dict()["base"].get(CONTROLLER_NODE, {}).items()
               if v != []}
     values.update({key.partition(":")[2]: result.best[key] for key in spec.keys})
-    head = (f"# Gains tuned by pam-arm tune (cost {result.best['cost']!r}; the paper's "
-            f"{result.paper['cost']!r}); see tune.md.\n")
+    if result.improved:
+        head = (f"# Gains tuned by pam-arm tune (cost {result.best['cost']!r}; the paper's "
+                f"{result.paper['cost']!r}); see tune.md.\n")
+    else:
+        head = (f"# pam-arm tune found no gains of a lower cost than the paper's "
+                f"({result.paper['cost']!r}): these are the paper's; see tune.md.\n")
     return head + yaml.safe_dump({CONTROLLER_NODE: {"ros__parameters": values}},
                                  sort_keys=False)
 
@@ -143,7 +180,8 @@ def _report(result: TuneResult) -> str:
              f"{draws}, the same for every candidate. Cost = {terms}, each metric scored "
              f"{1 - spec.worst:g}·mean + {spec.worst:g}·worst over the draws. Differential "
              f"evolution: {len(result.rows) - 1} candidates in {result.generations} "
-             f"generations ({result.message}).", ""]
+             f"generations ({result.message}), after the paper's gains and the "
+             f"{result.checked} bounds checked.", ""]
     lines += table(["parameter", "bounds", "paper", "tuned"],
                    [[key, f"[{low:g}, {high:g}]", fmt(paper[key], 4), fmt(best[key], 4)]
                     for key, low, high in spec.bounds])
@@ -154,8 +192,10 @@ def _report(result: TuneResult) -> str:
     rows.append(["cost", fmt(paper["cost_mean"]), fmt(paper["cost_worst"]),
                  fmt(best["cost_mean"]), fmt(best["cost_worst"])])
     lines += table(["metric", "paper mean", "paper worst", "tuned mean", "tuned worst"], rows)
+    verdict = ("" if result.improved else " No candidate had a lower cost than the paper's "
+               "gains: they are the ones chosen, and `tuned.yaml` holds them.")
     lines += ["", f"Cost (the mix): paper {fmt(paper['cost'], 4)}, tuned "
-              f"{fmt(best['cost'], 4)}.", "",
+              f"{fmt(best['cost'], 4)}.{verdict}", "",
               f"Files: `{TABLE}` (every candidate), `{FRONT_FIGURE}` and `{FRONT_TABLE}` "
               f"(the Pareto front of {TRACKING} against {CHATTERING}), `{PARAMS}` "
               f"(`pam-arm-controller --ros-args --params-file {PARAMS}`).", "",
@@ -176,3 +216,18 @@ def write(result: TuneResult, output: Path) -> dict[str, Path]:
     paths[PARAMS].write_text(params_text(result))
     paths[REPORT].write_text(_report(result))
     return paths
+
+
+def summary(result: TuneResult, output: Path) -> str:
+    """The command's last line: how many candidates were scored (as the progress bar counts
+    them), what was chosen and where the report is."""
+    gains = ", ".join(f"{key.partition(':')[2]} = {result.best[key]:.6g}"
+                      for key in result.spec.keys)
+    head = (f"{result.scored} candidates (the paper's gains, {result.checked} bounds checked, "
+            f"{len(result.rows) - 1} of the optimizer): ")
+    if not result.improved:
+        return (f"{head}none beat the paper's gains ({gains}; cost "
+                f"{result.paper['cost']:.6g}): {Path(output) / PARAMS} holds them; "
+                f"{Path(output) / REPORT}")
+    return (f"{head}{gains}; cost {result.best['cost']:.6g} (the paper's gains "
+            f"{result.paper['cost']:.6g}); {Path(output) / REPORT}")

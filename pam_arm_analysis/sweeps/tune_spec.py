@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,7 +38,6 @@ from pam_arm_common.schema import spec as schema_entry
 from pam_arm_analysis.sweeps.sweep import metric_names
 from pam_arm_analysis.sweeps.sweep_spec import (
     NODES,
-    SpecError,
     SweepSpec,
     check_point,
     check_value,
@@ -49,9 +47,10 @@ from pam_arm_analysis.sweeps.sweep_spec import (
     parameter_key,
     parse_runs,
     read,
+    require,
 )
 
-__all__ = ["TuneSpec", "SpecError", "parse", "load", "DEFAULT_WEIGHTS"]
+__all__ = ["TuneSpec", "parse", "load", "score", "STATS", "DEFAULT_WEIGHTS"]
 
 TOP_KEYS = ("scenario", "base", "tune", "draws", "spread", "seed", "metrics", "cost",
             "optimizer")
@@ -65,6 +64,14 @@ DEFAULT_WORST = 0.5
 #: The optimizer's keys and defaults (scipy.optimize.differential_evolution's own names).
 OPTIMIZER = {"maxiter": 20, "popsize": 10, "tol": 0.01, "mutation": [0.5, 1.0],
              "recombination": 0.7}
+#: Each metric of a candidate is kept as these two statistics over its draws.
+STATS = ("mean", "worst")
+#: Most candidates a tuning may plan (its population is held in memory), and most
+#: candidate-steps (candidates × the steps of a run): a candidate's batch takes about the
+#: same time per step whatever its draws (~10^4 steps/s on one core), so 10^9 is about a
+#: day of one core. A budget over either cannot finish in any reasonable time: refused.
+MAX_CANDIDATES = 10**6
+MAX_CANDIDATE_STEPS = 10**9
 #: The metric set by default: the five simulate_batch sums on the fly (the cost's three are
 #: among them), the fast one.
 DEFAULT_METRICS = "batch"
@@ -123,20 +130,17 @@ class TuneSpec:
                               "mutation": mutation, "recombination": self.recombination}}
 
 
+def score(spec: TuneSpec, row: dict, metric: str) -> float:
+    """A candidate's score on ``metric``: (1 − worst)·mean + worst·(worst draw)."""
+    return (1.0 - spec.worst) * row[f"{metric}_mean"] + spec.worst * row[f"{metric}_worst"]
+
+
 def _mapping(key: str, raw, known: tuple[str, ...] | None) -> dict:
-    if not isinstance(raw, dict):
-        fail(key, f"{raw!r}: must be a mapping")
+    require(isinstance(raw, dict), key, raw, "must be a mapping")
     for name in raw:
         if known is not None and name not in known:
             fail(f"{key}.{name}", f"unknown key: known are {', '.join(known)}")
     return raw
-
-
-def _real(key: str, value) -> float:
-    if not (isinstance(value, numbers.Real) and not isinstance(value, bool)
-            and math.isfinite(value)):
-        fail(key, f"{value!r}: must be a finite number")
-    return float(value)
 
 
 def _bounds(raw, runs: SweepSpec) -> tuple:
@@ -161,12 +165,13 @@ def _bounds(raw, runs: SweepSpec) -> tuple:
             fail(where, f"a {kind} parameter: only double parameters can be tuned")
         if name in runs.base.get(node, {}):
             fail(where, "also set in base: give it in one place")
-        if not (isinstance(pair, list) and len(pair) == 2):
-            fail(where, f"{pair!r}: must be [low, high], two numbers")
+        require(isinstance(pair, list) and len(pair) == 2, where, pair,
+                "must be [low, high], two numbers")
         low, high = (check_value(f"{where}[{i}]", node, name, v, runs.base, scenario_keys)
                      for i, v in enumerate(pair))
-        if not low < high:
-            fail(where, f"[{low!r}, {high!r}]: low must be less than high")
+        require(low < high, where, [low, high], "low must be less than high")
+        # The optimizer works on (x - low) / (high - low): the width must be a number too.
+        require(math.isfinite(high - low), where, [low, high], "high - low must be finite")
         out.append((str(key), low, high))
     return tuple(out)
 
@@ -180,10 +185,9 @@ def _cost(raw, runs: SweepSpec) -> tuple[tuple, float]:
         if metric not in known:
             fail(f"cost.weights.{metric}", f"not a metric of metrics: {runs.metrics}: known "
                  f"are {', '.join(known)}")
-        value = _real(f"cost.weights.{metric}", weight)
-        if value < 0.0:
-            fail(f"cost.weights.{metric}", f"{weight!r}: must be >= 0 (every metric is better "
-                 "lower)")
+        value = number(f"cost.weights.{metric}", weight)
+        require(value >= 0.0, f"cost.weights.{metric}", weight,
+                "must be >= 0 (every metric is better lower)")
         out.append((metric, value))
     if not any(w for _, w in out):
         fail("cost.weights", "no weight > 0: nothing to minimize")
@@ -195,29 +199,39 @@ def _optimizer(raw) -> dict:
     values = {**OPTIMIZER, **raw}
     out = {"maxiter": integer("optimizer.maxiter", values["maxiter"], 1),
            "popsize": integer("optimizer.popsize", values["popsize"], 1),
-           "tol": number("optimizer.tol", values["tol"], 0.0, math.inf),
+           "tol": number("optimizer.tol", values["tol"], 0.0),
            "recombination": number("optimizer.recombination", values["recombination"],
                                    0.0, 1.0)}
     mutation = values["mutation"]
     if isinstance(mutation, list):
-        if len(mutation) != 2:
-            fail("optimizer.mutation", f"{mutation!r}: must be a number or [low, high]")
+        require(len(mutation) == 2, "optimizer.mutation", mutation,
+                "must be a number or [low, high]")
         low, high = (number(f"optimizer.mutation[{i}]", m, 0.0, 2.0, high_open=True)
                      for i, m in enumerate(mutation))
-        if low > high:
-            fail("optimizer.mutation", f"{mutation!r}: low must not be above high")
+        require(low <= high, "optimizer.mutation", mutation, "low must not be above high")
         out["mutation"] = (low, high)
     else:
         out["mutation"] = number("optimizer.mutation", mutation, 0.0, 2.0, high_open=True)
     return out
 
 
+def _check_budget(spec: TuneSpec) -> None:
+    steps = spec.runs.scenario(0).plant.steps
+    if spec.budget > MAX_CANDIDATES or spec.budget * steps > MAX_CANDIDATE_STEPS:
+        fail("optimizer", f"maxiter = {spec.maxiter!r}, popsize = {spec.popsize!r}: a budget "
+             f"of {spec.budget:.3g} candidates ((maxiter + 1) × popsize × "
+             f"{len(spec.bounds)} gains) of {steps} steps each cannot finish: a tuning plans "
+             f"at most {MAX_CANDIDATES:.0e} candidates and {MAX_CANDIDATE_STEPS:.0e} "
+             "candidate-steps (about a day of one core): lower maxiter or popsize")
+
+
 def parse(raw) -> TuneSpec:
-    """A :class:`TuneSpec` from a spec's mapping; :class:`SpecError` naming the key that is
-    wrong otherwise. Both corners of the bounds are checked as whole scenarios (the rules
-    between parameters) before anything runs."""
-    if not isinstance(raw, dict):
-        raise SpecError(f"spec: {raw!r}: must be a mapping with {', '.join(TOP_KEYS)}")
+    """A :class:`TuneSpec` from a spec's mapping; SpecError naming the key that is wrong
+    otherwise. Both corners of the bounds are checked as whole scenarios (the rules between
+    parameters), and the budget against what can finish, before anything runs. Whether the
+    closed loop runs at the bounds is checked by :func:`~pam_arm_analysis.sweeps.tune.tune`
+    (it takes runs)."""
+    require(isinstance(raw, dict), "spec", raw, f"must be a mapping with {', '.join(TOP_KEYS)}")
     for key in raw:
         if key not in TOP_KEYS:
             fail(str(key), f"unknown key: known are {', '.join(TOP_KEYS)}")
@@ -226,6 +240,7 @@ def parse(raw) -> TuneSpec:
     bounds = _bounds(raw.get("tune"), runs)
     weights, worst = _cost(raw.get("cost"), runs)
     spec = TuneSpec(runs, bounds, weights, worst, **_optimizer(raw.get("optimizer")))
+    _check_budget(spec)
     for corner, index in (("low", 1), ("high", 2)):
         check_point(spec.candidate([b[index] for b in bounds]), 0,
                     f"tune ({corner} bounds)")

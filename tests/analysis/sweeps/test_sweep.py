@@ -19,15 +19,15 @@ pq = pytest.importorskip("pyarrow.parquet")
 
 from pam_arm_analysis.loop import metrics  # noqa: E402
 from pam_arm_analysis.loop.simulate import simulate  # noqa: E402
+from pam_arm_analysis.sweeps.errors import OutputError, SpecError  # noqa: E402
 from pam_arm_analysis.sweeps.sweep import (  # noqa: E402
     BATCH_METRICS,
     FACTORS,
     METRICS,
-    OutputError,
     chunk_ranges,
     sweep,
 )
-from pam_arm_analysis.sweeps.sweep_spec import SpecError, parse, run_generator  # noqa: E402
+from pam_arm_analysis.sweeps.sweep_spec import parse, run_generator  # noqa: E402
 from pam_arm_sim.model import Model, preset  # noqa: E402
 
 #: 2 × 2 points × 3 draws of 0.4 s: every path of a sweep in well under a second of numerics.
@@ -93,6 +93,39 @@ def test_chunk_ranges_fill_the_gaps_left_by_chunks_done():
     assert chunk_ranges(10, 4, [(4, 7)]) == [(0, 4), (7, 10)]
     assert chunk_ranges(10, 3, [(0, 2), (2, 5), (9, 10)]) == [(5, 8), (8, 9)]
     assert chunk_ranges(5, 2, [(0, 5)]) == []
+
+
+def test_an_unreachable_scheduler_is_one_line_soon(tmp_path):
+    import socket
+
+    with socket.socket() as free:  # a port nothing listens on once closed
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(yaml.safe_dump(SPEC))
+    output = tmp_path / "never"
+    done = subprocess.run([sys.executable, "-m", "pam_arm.cli", "sweep", str(spec_file),
+                           "--output", str(output), "--scheduler", f"tcp://127.0.0.1:{port}"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(
+        f"error: --scheduler tcp://127.0.0.1:{port}: no Dask scheduler answered within 5 s")
+    assert not output.exists()
+
+
+def test_without_the_sweep_extra_one_line_says_which_to_install(tmp_path):
+    spec_file = tmp_path / "spec.yaml"
+    spec_file.write_text(yaml.safe_dump(SPEC))
+    output = tmp_path / "never"
+    hide = "import sys; sys.modules['pyarrow'] = None; from pam_arm.cli import main; " \
+           "sys.exit(main(sys.argv[1:]))"
+    done = subprocess.run([sys.executable, "-c", hide, "sweep", str(spec_file), "--output",
+                           str(output)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1
+    assert done.stderr.splitlines() == [
+        "error: pam-arm sweep needs pyarrow, of the sweep extra: pip install 'pam-arm[sweep]'"]
+    assert not output.exists()
 
 
 # -- rows = direct simulate calls -------------------------------------------------------------
@@ -234,8 +267,8 @@ BAD_SPECS = [
     (_with("grid/pam_arm_controller:sta.exponent", [0.9]),
      r"grid: pam_arm_controller:sta.exponent\[0\]"),
     (_with("grid/pam_arm_controller:model", ["pid"]), r"grid: pam_arm_controller:model\[0\]"),
-    (_with("grid/pam_arm_sim:uncertainty", []), "grid: pam_arm_sim:uncertainty: .* non-empty list"),
-    (_with("grid/pam_arm_sim:uncertainty", 0.1), "grid: pam_arm_sim:uncertainty: .* non-empty list"),
+    (_with("grid/pam_arm_sim:uncertainty", []), "grid: pam_arm_sim:uncertainty = .* non-empty list"),
+    (_with("grid/pam_arm_sim:uncertainty", 0.1), "grid: pam_arm_sim:uncertainty = .* non-empty list"),
     (_with("grid/pam_arm_controller:law", ["csmc"]), "grid: pam_arm_controller:law: also set in base"),
     (_with("grid/pam_arm_sim:command_delay", [0.0015]), r"grid: pam_arm_sim:command_delay\[0\]"),
     (_with("base/pam_arm_controller/csmc.gain", "high"), "base.pam_arm_controller.csmc.gain"),
@@ -252,13 +285,13 @@ BAD_SPECS = [
     (_with("spread", -0.1), "spread"),
     ({**_with("draws", 0)}, "spread: .* draws nothing"),
     (_with("runs", 10), "runs: unknown key"),
-    (_with("metrics", "some"), "metrics: 'some'"),
+    (_with("metrics", "some"), "metrics = 'some'"),
     # A rule between parameters, met by each value alone but not by a point of the product.
     ({**SPEC, "grid": {"pam_arm_sim:dt": [0.001, 0.002], "pam_arm_sim:command_delay": [0.003]}},
      r"grid point 1 \(pam_arm_sim:dt=0.002, pam_arm_sim:command_delay=0.003\)"),
     (_with("grid/pam_arm_sim:duration", [0.4, 0.0]), r"grid point 1 .*duration = 0.0"),
     (_with("scenario/settle", 0.4), r"grid point 0 .*scenario.settle = 0.4"),
-    ([1, 2], "spec: "),
+    ([1, 2], "spec = \\[1, 2\\]: must be a mapping"),
     (_with("grid/pam_arm_sim:position_noise", [0.0, 1e-3]),
      r"grid: pam_arm_sim:position_noise\[1\]: sensor noise cannot be swept yet"),
     ({**SPEC, "base": {**SPEC["base"], "pam_arm_sim": {"velocity_noise": 0.01}}},

@@ -15,8 +15,8 @@ pytest.importorskip("scipy")
 
 from pam_arm_analysis.loop import metrics  # noqa: E402
 from pam_arm_analysis.loop.simulate import Scenario, simulate  # noqa: E402
-from pam_arm_analysis.sweeps.sweep import OutputError, sweep  # noqa: E402
-from pam_arm_analysis.sweeps.sweep_spec import SpecError  # noqa: E402
+from pam_arm_analysis.sweeps.errors import OutputError, SpecError  # noqa: E402
+from pam_arm_analysis.sweeps.sweep import sweep  # noqa: E402
 from pam_arm_analysis.sweeps.sweep_spec import parse as parse_sweep  # noqa: E402
 from pam_arm_analysis.sweeps.tune import PAPER_GENERATION, tune  # noqa: E402
 from pam_arm_analysis.sweeps.tune_output import FRONT_TABLE, PARAMS, REPORT, TABLE, pareto_front  # noqa: E402
@@ -210,9 +210,9 @@ BAD_SPECS = [
      "tune: pam_arm_controller:law: a string parameter"),
     (_with("base/pam_arm_controller/sta.gain", 2.0),
      "tune: pam_arm_controller:sta.gain: also set in base"),
-    (_with(f"tune/{GAIN}", [1.0]), f"tune: {GAIN}: .* must be \\[low, high\\]"),
-    (_with(f"tune/{GAIN}", 1.0), f"tune: {GAIN}: .* must be \\[low, high\\]"),
-    (_with(f"tune/{GAIN}", [3.0, 1.0]), f"tune: {GAIN}: .* low must be less than high"),
+    (_with(f"tune/{GAIN}", [1.0]), f"tune: {GAIN} = .* must be \\[low, high\\]"),
+    (_with(f"tune/{GAIN}", 1.0), f"tune: {GAIN} = .* must be \\[low, high\\]"),
+    (_with(f"tune/{GAIN}", [3.0, 1.0]), f"tune: {GAIN} = .* low must be less than high"),
     (_with(f"tune/{GAIN}", [-1.0, 1.0]), f"tune: {GAIN}\\[0\\]: sta.gain = -1.0"),
     (_with(f"tune/{SLOPE}", [0.0, 1.0]), f"tune: {SLOPE}\\[0\\]: surface_slope = 0.0"),
     (_with("tune/pam_arm_controller:sta.exponent", [0.1, 0.9]),
@@ -222,34 +222,41 @@ BAD_SPECS = [
     (_with("tune/pam_arm_controller:asta.mu", [0.001, 0.1]),
      "tune: pam_arm_controller:asta.mu: a gain of law asta, but the runs use law sta"),
     (_with(f"tune/{GAIN}", [0.0, "x"]), f"tune: {GAIN}\\[1\\]"),
-    (_with("cost/weights/rms_error", -1.0), "cost.weights.rms_error: -1.0: must be >= 0"),
-    (_with("cost/weights/rms_error", "a lot"), "cost.weights.rms_error: 'a lot'"),
+    (_with("cost/weights/rms_error", -1.0), "cost.weights.rms_error = -1.0: must be >= 0"),
+    (_with("cost/weights/rms_error", "a lot"), "cost.weights.rms_error = 'a lot'"),
     (_with("cost/weights/speed", 1.0), "cost.weights.speed: not a metric"),
     (_with("cost/weights/high_frequency_rms", 1.0),
      "cost.weights.high_frequency_rms: not a metric of metrics: batch"),
     (_with("cost/weights", {"rms_error": 0.0}), "cost.weights: no weight > 0"),
-    (_with("cost/weights", [1.0]), "cost.weights: .* must be a mapping"),
-    (_with("cost/worst", 1.5), "cost.worst: 1.5"),
+    (_with("cost/weights", [1.0]), "cost.weights = .* must be a mapping"),
+    (_with("cost/worst", 1.5), "cost.worst = 1.5"),
     (_with("cost/mean", 0.5), "cost.mean: unknown key"),
-    (_with("optimizer/maxiter", 0), "optimizer.maxiter: 0"),
-    (_with("optimizer/popsize", 2.5), "optimizer.popsize: 2.5"),
-    (_with("optimizer/tol", -0.1), "optimizer.tol: -0.1"),
-    (_with("optimizer/mutation", 2.0), "optimizer.mutation: 2.0"),
-    (_with("optimizer/mutation", [1.0, 0.5]), "optimizer.mutation: .* low must not be above"),
-    (_with("optimizer/mutation", [0.5]), "optimizer.mutation: .* a number or \\[low, high\\]"),
-    (_with("optimizer/mutation", [0.5, 2.5]), "optimizer.mutation\\[1\\]: 2.5"),
-    (_with("optimizer/recombination", 1.5), "optimizer.recombination: 1.5"),
+    (_with("optimizer/maxiter", 0), "optimizer.maxiter = 0"),
+    (_with("optimizer/popsize", 2.5), "optimizer.popsize = 2.5"),
+    (_with("optimizer/tol", -0.1), "optimizer.tol = -0.1"),
+    (_with("optimizer/mutation", 2.0), "optimizer.mutation = 2.0"),
+    (_with("optimizer/mutation", [1.0, 0.5]), "optimizer.mutation = .* low must not be above"),
+    (_with("optimizer/mutation", [0.5]), "optimizer.mutation = .* a number or \\[low, high\\]"),
+    (_with("optimizer/mutation", [0.5, 2.5]), "optimizer.mutation\\[1\\] = 2.5"),
+    (_with("optimizer/recombination", 1.5), "optimizer.recombination = 1.5"),
     (_with("optimizer/strategy", "best2bin"), "optimizer.strategy: unknown key"),
-    (_with("optimizer", 20), "optimizer: 20: must be a mapping"),
+    (_with("optimizer", 20), "optimizer = 20: must be a mapping"),
     # the keys a tune spec shares with a sweep, checked by the sweep's own code
     (_with("scenario/profile", "ramp"), "scenario.profile"),
     (_with("draws", -1), "draws"),
     (_with("draws", 0), "spread: .* draws nothing"),
-    (_with("metrics", "some"), "metrics: 'some'"),
+    (_with("metrics", "some"), "metrics = 'some'"),
     (_with("base/pam_arm_controller/gain", 1.0), "base.pam_arm_controller.gain: unknown"),
     (_with("base/pam_arm_sim", {"duration": 0.0}), "base: duration = 0.0"),
     (_with("scenario/settle", 0.3), "base: scenario.settle = 0.3"),
-    ([1, 2], "spec: "),
+    ([1, 2], "spec = \\[1, 2\\]: must be a mapping"),
+    # a budget that cannot finish, with the rule said
+    (_with("optimizer", {"maxiter": 10**9, "popsize": 10**6}),
+     "optimizer: maxiter = 1000000000, popsize = 1000000: a budget of 2e\\+15 candidates .* "
+     "cannot finish: a tuning plans at most 1e\\+06 candidates and 1e\\+09 candidate-steps"),
+    ({**SPEC, "scenario": {"profile": "steps", "duration": 1000.0},  # too many steps
+      "optimizer": {"maxiter": 100, "popsize": 10}},
+     "optimizer: .* 2.02e\\+03 candidates .* of 1000000 steps each cannot finish"),
 ]
 
 
@@ -257,6 +264,44 @@ BAD_SPECS = [
 def test_a_bad_tune_spec_is_refused_naming_the_key(raw, message):
     with pytest.raises(SpecError, match=f"^{message}"):
         parse(raw)
+
+
+def test_a_bound_the_closed_loop_cannot_run_is_refused_before_anything_is_written(tmp_path):
+    # At sta.gain = 1e308 the controller's ΔP overflows: no finite cost to compare with.
+    spec = parse({**SPEC, "tune": {GAIN: [0.0, 1.0e308]}})
+    with pytest.raises(SpecError, match=f"^tune: {GAIN}: the high bound gives no finite cost "
+                       r"\(sta.gain = 1e\+308: cost nan; a run diverged or a number "
+                       r"overflowed\): each "
+                       "bound, the other gains at the paper's, must be gains the closed loop "
+                       "can run"):
+        tune(spec, tmp_path / "out", workers=1, progress=False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_tuning_that_finds_nothing_better_than_the_paper_writes_the_papers_gains(tmp_path):
+    # Every gain within [50, 100] chatters far more than the paper's 2.0.
+    spec = parse({**SPEC, "tune": {GAIN: [50.0, 100.0]},
+                  "optimizer": {"maxiter": 1, "popsize": 2, "tol": 0.0}})
+    from pam_arm_analysis.sweeps.tune_output import summary
+
+    result = tune(spec, tmp_path / "out", workers=1, progress=False)
+    assert result.chosen == 0 and not result.improved and result.best[GAIN] == 2.0
+    assert min(row["cost"] for row in result.rows[1:]) > result.paper["cost"]
+    params = yaml.safe_load((tmp_path / "out" / PARAMS).read_text())
+    assert params["pam_arm_controller"]["ros__parameters"]["sta.gain"] == 2.0
+    assert "No candidate had a lower cost than the paper's" in (tmp_path / "out" / REPORT
+                                                                ).read_text()
+    assert "none beat the paper's gains (sta.gain = 2;" in summary(result, tmp_path / "out")
+    assert pq.read_table(tmp_path / "out" / TABLE).to_pydict()["chosen"][0] is True
+
+
+def test_a_spec_file_reads_numbers_as_people_write_them(tmp_path):
+    from pam_arm_analysis.sweeps.tune_spec import load
+
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(SPEC).replace("- 5.0", "- 5e0").replace("- 30.0", "- 3e1"))
+    assert "5e0" in path.read_text()  # YAML 1.1 would read a string
+    assert sorted(load(path).bounds) == [(GAIN, 0.0, 5.0), (SLOPE, 0.5, 30.0)]
 
 
 def test_any_double_parameter_of_the_controller_can_be_tuned():
