@@ -44,7 +44,7 @@ from pam_arm_analysis.sweeps.sweep_spec import SweepSpec, run_factors
 from pam_arm_sim.plant import StateOutOfRange
 
 __all__ = ["METRICS", "BATCH_METRICS", "FACTORS", "metric_names", "run_chunk", "sweep",
-           "chunk_ranges", "package_versions", "DEFAULT_CHUNK"]
+           "chunk_ranges", "tasks", "package_versions", "DEFAULT_CHUNK"]
 
 #: The metrics simulate_batch accumulates on the fly (spec ``metrics: batch``), those that
 #: ``pam-arm simulate`` computes too (its ``peak_integral`` is not among them).
@@ -234,6 +234,34 @@ def _run_range(spec: SweepSpec, bounds: tuple[int, int]) -> dict:
     return run_chunk(spec, *bounds)
 
 
+def tasks(spec: SweepSpec, ranges: list[tuple[int, int]], slots: int) -> list[tuple[int, int]]:
+    """The tasks of the chunks ``ranges``: each chunk cut where its points change (a point's
+    draws are one batch whatever the task, so a cut there costs nothing and the progress bar
+    moves point by point), then, while there are fewer tasks than ``slots`` (workers idle),
+    the widest cut in two. Each task is a range of runs inside one chunk."""
+    out = []
+    for start, stop in ranges:
+        edges = range(start - start % spec.runs_per_point + spec.runs_per_point, stop,
+                      spec.runs_per_point)
+        points = [start, *edges, stop]
+        out += list(zip(points[:-1], points[1:]))
+    while 0 < len(out) < slots:
+        widest = max(range(len(out)), key=lambda i: out[i][1] - out[i][0])
+        a, b = out[widest]
+        if b - a < 2:
+            break
+        out[widest:widest + 1] = [(a, (a + b) // 2), ((a + b) // 2, b)]
+    return out
+
+
+def _joined(parts: list[dict]) -> dict:
+    """The columns of consecutive tasks of one chunk as one chunk's (run order kept)."""
+    return {name: (np.concatenate([p[name] for p in parts])
+                   if isinstance(parts[0][name], np.ndarray)
+                   else [v for p in parts for v in p[name]])
+            for name in parts[0]}
+
+
 def sweep(spec: SweepSpec, output: Path, workers: int | None = None, chunk_size: int | None = None,
           scheduler: str | None = None, dask_local: int | None = None, client=None,
           progress: Callable[[int, int], None] | bool = True) -> Path:
@@ -245,15 +273,17 @@ def sweep(spec: SweepSpec, output: Path, workers: int | None = None, chunk_size:
         Local processes (default: the CPU count); 1 runs in this process.
     chunk_size : int, optional
         Runs per chunk (a chunk is written as soon as it is done); default
-        :data:`DEFAULT_CHUNK`.
+        :data:`DEFAULT_CHUNK`. The chunks are cut into tasks (:func:`tasks`) spread over
+        the workers.
     scheduler : str, optional
-        Address of a Dask scheduler (``tcp://host:8786``) to run the chunks on.
+        Address of a Dask scheduler (``tcp://host:8786``) to run the tasks on.
     dask_local : int, optional
         Start a Dask ``LocalCluster`` of this many single-threaded workers instead.
     client : distributed.Client, optional
         A Dask client of the caller's (takes precedence over the two above).
     progress : bool or callable
-        True: a progress bar on stderr (runs/s, ETA); a callable gets (runs done, total).
+        True: a progress bar on stderr (runs/s, ETA), moved as each task ends; a callable
+        gets (runs done, total).
     """
     chunk_size = DEFAULT_CHUNK if chunk_size is None else chunk_size
     check_counts(chunk_size=chunk_size)
@@ -267,12 +297,27 @@ def sweep(spec: SweepSpec, output: Path, workers: int | None = None, chunk_size:
             stale.unlink()  # a chunk being written when the last sweep was killed
         done = _done(output)
         ranges = chunk_ranges(spec.runs, chunk_size, done)
+        work = tasks(spec, ranges, engine.slots)
         report, close = progress_reporter(progress, sum(b - a for a, b in done), spec.runs)
         try:
-            for i, columns in engine.as_completed(partial(_run_range, spec), ranges):
-                a, b = ranges[i]
-                _write_chunk(output, a, b, columns)
-                report(b - a)
+            _run_tasks(spec, output, engine, ranges, work, report)
         finally:
             close()
     return _assemble(spec, output)
+
+
+def _run_tasks(spec: SweepSpec, output: Path, engine: Engine, ranges: list, work: list,
+               report: Callable[[int], None]) -> None:
+    """Every task of ``work`` on the engine; each chunk of ``ranges`` written as soon as its
+    tasks are all done."""
+    chunk_of = [next(c for c, (a, b) in enumerate(ranges) if a <= start < b)
+                for start, _ in work]
+    parts: dict[int, dict[int, dict]] = {c: {} for c in range(len(ranges))}
+    expected = {c: chunk_of.count(c) for c in parts}
+    for i, columns in engine.as_completed(partial(_run_range, spec), work):
+        c = chunk_of[i]
+        parts[c][i] = columns
+        report(work[i][1] - work[i][0])
+        if len(parts[c]) == expected[c]:
+            _write_chunk(output, *ranges[c], _joined([parts[c][j] for j in sorted(parts[c])]))
+            del parts[c]

@@ -26,6 +26,7 @@ from pam_arm_analysis.sweeps.sweep import (  # noqa: E402
     METRICS,
     chunk_ranges,
     sweep,
+    tasks,
 )
 from pam_arm_analysis.sweeps.sweep_spec import parse, run_generator  # noqa: E402
 from pam_arm_sim.model import Model, preset  # noqa: E402
@@ -93,6 +94,29 @@ def test_chunk_ranges_fill_the_gaps_left_by_chunks_done():
     assert chunk_ranges(10, 4, [(4, 7)]) == [(0, 4), (7, 10)]
     assert chunk_ranges(10, 3, [(0, 2), (2, 5), (9, 10)]) == [(5, 8), (8, 9)]
     assert chunk_ranges(5, 2, [(0, 5)]) == []
+
+
+def test_a_chunk_is_cut_into_its_points_and_spread_over_idle_workers():
+    spec = parse(SPEC)  # 4 points of 3 draws
+    assert tasks(spec, [(0, 12)], 1) == [(0, 3), (3, 6), (6, 9), (9, 12)]
+    assert tasks(spec, [(2, 8), (8, 10)], 2) == [(2, 3), (3, 6), (6, 8), (8, 9), (9, 10)]
+    one = parse({**SPEC, "grid": {"pam_arm_controller:sta.gain": [1.0]}, "draws": 60})
+    assert tasks(one, [(0, 60)], 1) == [(0, 60)]
+    assert tasks(one, [(0, 60)], 2) == [(0, 30), (30, 60)]  # both workers work
+    assert tasks(one, [(0, 60)], 3) == [(0, 15), (15, 30), (30, 60)]
+    assert tasks(parse({**SPEC, "draws": 0, "spread": 0.0}), [(0, 4)], 8) == [
+        (0, 1), (1, 2), (2, 3), (3, 4)]  # a run is not cut
+
+
+def test_the_bar_moves_within_a_chunk_and_the_table_is_the_same(tmp_path):
+    reference = _run(tmp_path, "one", workers=1, chunk_size=12)
+    seen = []
+    path = sweep(parse(SPEC), tmp_path / "bar", workers=1,
+                 progress=lambda done, total: seen.append((done, total)))
+    assert seen == [(3, 12), (6, 12), (9, 12), (12, 12)]  # one chunk of 256, point by point
+    assert path.read_bytes() == reference
+    one = {**SPEC, "grid": {"pam_arm_controller:sta.gain": [1.0]}, "draws": 6}
+    assert _run(tmp_path, "spread", one, workers=2) == _run(tmp_path, "alone", one, workers=1)
 
 
 def test_an_unreachable_scheduler_is_one_line_soon(tmp_path):
