@@ -152,19 +152,24 @@ def _dask_client(scheduler: str | None, dask_local: int | None):
 
 
 def progress_reporter(progress, done: int, total: int, unit: str = "run"):
-    """(update(n), close()) for a tqdm bar on stderr (``progress`` True), a callback
-    ``progress(done, total)``, or nothing (False)."""
+    """(update(n), close(keep=True)) for a tqdm bar on stderr (``progress`` True), a callback
+    ``progress(done, total)``, or nothing (False). ``close(False)`` wipes the bar from a
+    terminal: an error line then stands alone."""
     if callable(progress):
         state = [done]
 
         def update(n: int) -> None:
             state[0] += n
             progress(state[0], total)
-        return update, lambda: None
+        return update, lambda keep=True: None
     if not progress:
-        return (lambda n: None), (lambda: None)
+        return (lambda n: None), (lambda keep=True: None)
     from tqdm import tqdm
 
     bar = tqdm(total=total, initial=done, unit=unit, file=sys.stderr, smoothing=0.1,
                dynamic_ncols=True)
-    return bar.update, bar.close
+
+    def close(keep: bool = True) -> None:
+        bar.leave = keep
+        bar.close()
+    return bar.update, close

@@ -203,10 +203,13 @@ def tune(spec: TuneSpec, output: Path, workers: int | None = None, scheduler: st
         search = _Search(spec, engine, report)
         try:
             search.check()
-            try:
-                search.run()
-            except KeyboardInterrupt:
-                interrupted = True
+        except BaseException:
+            close(False)
+            raise
+        try:
+            search.run()
+        except KeyboardInterrupt:
+            interrupted = True
         finally:
             close()
     result = search.result(versions)
