@@ -3,7 +3,9 @@ Dask cluster (:mod:`pam_arm_analysis.sweeps.engine`), written chunk by chunk so 
 resumes. No ROS here.
 
 The runs of a :class:`~pam_arm_analysis.sweeps.sweep_spec.SweepSpec` are numbered 0..R-1 (run g is
-draw g mod D of point g div D). A chunk is a range of runs; its runs of one point go through
+draw g mod D of point g div D). A chunk is a range of runs, the unit written to disk; it is
+cut into tasks, the unit a worker runs (:func:`tasks`: a point's runs in the chunk, halved
+while workers would be idle). A task's runs of one point go through
 :func:`~pam_arm_analysis.loop.simulate.simulate_batch` together (a point with other gains, delay or
 limit is another batch), each with its own δ factors (:func:`~pam_arm_analysis.sweeps.sweep_spec.
 run_factors`); without draws each point is one run of :func:`~pam_arm_analysis.loop.simulate.
@@ -25,9 +27,11 @@ Output folder ``DIR``:
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import os
 import platform
+from collections import Counter
 from functools import partial
 from importlib import metadata
 from pathlib import Path
@@ -310,10 +314,10 @@ def _run_tasks(spec: SweepSpec, output: Path, engine: Engine, ranges: list, work
                report: Callable[[int], None]) -> None:
     """Every task of ``work`` on the engine; each chunk of ``ranges`` written as soon as its
     tasks are all done."""
-    chunk_of = [next(c for c, (a, b) in enumerate(ranges) if a <= start < b)
-                for start, _ in work]
+    starts = [a for a, _ in ranges]
+    chunk_of = [bisect.bisect_right(starts, start) - 1 for start, _ in work]
     parts: dict[int, dict[int, dict]] = {c: {} for c in range(len(ranges))}
-    expected = {c: chunk_of.count(c) for c in parts}
+    expected = Counter(chunk_of)
     for i, columns in engine.as_completed(partial(_run_range, spec), work):
         c = chunk_of[i]
         parts[c][i] = columns
