@@ -3,7 +3,9 @@ Dask cluster (:mod:`pam_arm_analysis.sweeps.engine`), written chunk by chunk so 
 resumes. No ROS here.
 
 The runs of a :class:`~pam_arm_analysis.sweeps.sweep_spec.SweepSpec` are numbered 0..R-1 (run g is
-draw g mod D of point g div D). A chunk is a range of runs; its runs of one point go through
+draw g mod D of point g div D). A chunk is a range of runs, the unit written to disk; it is
+cut into tasks, the unit a worker runs (:func:`tasks`: a point's runs in the chunk, halved
+while workers would be idle). A task's runs of one point go through
 :func:`~pam_arm_analysis.loop.simulate.simulate_batch` together (a point with other gains, delay or
 limit is another batch), each with its own δ factors (:func:`~pam_arm_analysis.sweeps.sweep_spec.
 run_factors`); without draws each point is one run of :func:`~pam_arm_analysis.loop.simulate.
@@ -25,9 +27,11 @@ Output folder ``DIR``:
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import os
 import platform
+from collections import Counter
 from functools import partial
 from importlib import metadata
 from pathlib import Path
@@ -37,13 +41,14 @@ import numpy as np
 import yaml
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.sweeps.engine import Engine, check_counts, progress_reporter
 from pam_arm_analysis.loop.simulate import BatchResult, simulate, simulate_batch
+from pam_arm_analysis.sweeps.engine import Engine, check_counts, need_extra, progress_reporter
+from pam_arm_analysis.sweeps.errors import OutputError
 from pam_arm_analysis.sweeps.sweep_spec import SweepSpec, run_factors
 from pam_arm_sim.plant import StateOutOfRange
 
 __all__ = ["METRICS", "BATCH_METRICS", "FACTORS", "metric_names", "run_chunk", "sweep",
-           "chunk_ranges", "package_versions", "OutputError", "DEFAULT_CHUNK"]
+           "chunk_ranges", "tasks", "package_versions", "DEFAULT_CHUNK"]
 
 #: The metrics simulate_batch accumulates on the fly (spec ``metrics: batch``), those that
 #: ``pam-arm simulate`` computes too (its ``peak_integral`` is not among them).
@@ -64,10 +69,6 @@ DEFAULT_CHUNK = 256
 CHUNKS = "chunks"
 MANIFEST = "manifest.yaml"
 TABLE = "runs.parquet"
-
-
-class OutputError(RuntimeError):
-    """The output folder holds something a sweep must not overwrite."""
 
 
 def metric_names(spec: SweepSpec) -> tuple[str, ...]:
@@ -237,6 +238,34 @@ def _run_range(spec: SweepSpec, bounds: tuple[int, int]) -> dict:
     return run_chunk(spec, *bounds)
 
 
+def tasks(spec: SweepSpec, ranges: list[tuple[int, int]], slots: int) -> list[tuple[int, int]]:
+    """The tasks of the chunks ``ranges``: each chunk cut where its points change (a point's
+    draws are one batch whatever the task, so a cut there costs nothing and the progress bar
+    moves point by point), then, while there are fewer tasks than ``slots`` (workers idle),
+    the widest cut in two. Each task is a range of runs inside one chunk."""
+    out = []
+    for start, stop in ranges:
+        edges = range(start - start % spec.runs_per_point + spec.runs_per_point, stop,
+                      spec.runs_per_point)
+        points = [start, *edges, stop]
+        out += list(zip(points[:-1], points[1:]))
+    while 0 < len(out) < slots:
+        widest = max(range(len(out)), key=lambda i: out[i][1] - out[i][0])
+        a, b = out[widest]
+        if b - a < 2:
+            break
+        out[widest:widest + 1] = [(a, (a + b) // 2), ((a + b) // 2, b)]
+    return out
+
+
+def _joined(parts: list[dict]) -> dict:
+    """The columns of consecutive tasks of one chunk as one chunk's (run order kept)."""
+    return {name: (np.concatenate([p[name] for p in parts])
+                   if isinstance(parts[0][name], np.ndarray)
+                   else [v for p in parts for v in p[name]])
+            for name in parts[0]}
+
+
 def sweep(spec: SweepSpec, output: Path, workers: int | None = None, chunk_size: int | None = None,
           scheduler: str | None = None, dask_local: int | None = None, client=None,
           progress: Callable[[int, int], None] | bool = True) -> Path:
@@ -248,18 +277,23 @@ def sweep(spec: SweepSpec, output: Path, workers: int | None = None, chunk_size:
         Local processes (default: the CPU count); 1 runs in this process.
     chunk_size : int, optional
         Runs per chunk (a chunk is written as soon as it is done); default
-        :data:`DEFAULT_CHUNK`.
+        :data:`DEFAULT_CHUNK`. The chunks are cut into tasks (:func:`tasks`) spread over
+        the workers.
     scheduler : str, optional
-        Address of a Dask scheduler (``tcp://host:8786``) to run the chunks on.
+        Address of a Dask scheduler (``tcp://host:8786``) to run the tasks on.
     dask_local : int, optional
         Start a Dask ``LocalCluster`` of this many single-threaded workers instead.
     client : distributed.Client, optional
         A Dask client of the caller's (takes precedence over the two above).
     progress : bool or callable
-        True: a progress bar on stderr (runs/s, ETA); a callable gets (runs done, total).
+        True: a progress bar on stderr (runs/s, ETA), moved as each task ends; a callable
+        gets (runs done, total).
     """
     chunk_size = DEFAULT_CHUNK if chunk_size is None else chunk_size
     check_counts(chunk_size=chunk_size)
+    dask = bool(client is not None or scheduler or dask_local)
+    need_extra("pam-arm sweep", ("pyarrow",) + (("tqdm",) if progress is True else ())
+               + (("distributed",) if dask else ()))
     output = Path(output)
     with Engine(workers, scheduler, dask_local, client) as engine:
         _prepare(spec, output, package_versions(("dask", "distributed") if engine.dask else ()))
@@ -267,12 +301,27 @@ def sweep(spec: SweepSpec, output: Path, workers: int | None = None, chunk_size:
             stale.unlink()  # a chunk being written when the last sweep was killed
         done = _done(output)
         ranges = chunk_ranges(spec.runs, chunk_size, done)
+        work = tasks(spec, ranges, engine.slots)
         report, close = progress_reporter(progress, sum(b - a for a, b in done), spec.runs)
         try:
-            for i, columns in engine.as_completed(partial(_run_range, spec), ranges):
-                a, b = ranges[i]
-                _write_chunk(output, a, b, columns)
-                report(b - a)
+            _run_tasks(spec, output, engine, ranges, work, report)
         finally:
             close()
     return _assemble(spec, output)
+
+
+def _run_tasks(spec: SweepSpec, output: Path, engine: Engine, ranges: list, work: list,
+               report: Callable[[int], None]) -> None:
+    """Every task of ``work`` on the engine; each chunk of ``ranges`` written as soon as its
+    tasks are all done."""
+    starts = [a for a, _ in ranges]
+    chunk_of = [bisect.bisect_right(starts, start) - 1 for start, _ in work]
+    parts: dict[int, dict[int, dict]] = {c: {} for c in range(len(ranges))}
+    expected = Counter(chunk_of)
+    for i, columns in engine.as_completed(partial(_run_range, spec), work):
+        c = chunk_of[i]
+        parts[c][i] = columns
+        report(work[i][1] - work[i][0])
+        if len(parts[c]) == expected[c]:
+            _write_chunk(output, *ranges[c], _joined([parts[c][j] for j in sorted(parts[c])]))
+            del parts[c]
