@@ -9,9 +9,9 @@ Measures, on the paper's sines scenario (eq. 32, 100 s, dt = 1 ms, 100 000 steps
    machinery around the arithmetic and not the arithmetic;
 3. a Monte Carlo batch (:func:`pam_arm_analysis.loop.simulate.simulate_batch`) of 1000 runs per law,
    in run-steps per second and wall time;
-4. one run per rig level (:data:`pam_arm_analysis.loop.simulate.RIG_LEVELS`: ideal; limit 400 kPa;
+4. one run per rig level (:data:`pam_arm_analysis.loop.scenarios.RIG_LEVELS`: ideal; limit 400 kPa;
    + 20 ms pressure lag; + 12-bit encoder and noise) per law (CSMC, STA, ASTA), the
-   controller knowing the rig (:data:`~pam_arm_analysis.loop.simulate.RIG_CONTROLLER`: the limit
+   controller knowing the rig (:data:`~pam_arm_analysis.loop.scenarios.RIG_CONTROLLER`: the limit
    with its conditioned integral; the differentiator with the encoder), in steps per second
    and as a ratio to the paper's plant and controller measured in the same run.
 
@@ -29,13 +29,8 @@ import time
 
 import numpy as np
 
-from pam_arm_analysis.loop.simulate import (
-    RIG_CONTROLLER,
-    RIG_LEVELS,
-    Scenario,
-    simulate,
-    simulate_batch,
-)
+from pam_arm_analysis.loop.scenarios import RIG_CONTROLLER, RIG_LEVELS, Scenario
+from pam_arm_analysis.loop.simulate import simulate, simulate_batch
 from pam_arm_common.names import LAWS, PAPER_LAWS
 from pam_arm_common.simtime import seconds
 from pam_arm_control.controller import make_controller

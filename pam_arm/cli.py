@@ -86,7 +86,8 @@ def cmd_lifecycle(args) -> int:
 
 def cmd_simulate(args) -> int:
     from pam_arm_analysis.loop import metrics
-    from pam_arm_analysis.loop.simulate import Scenario, simulate
+    from pam_arm_analysis.loop.scenarios import Scenario
+    from pam_arm_analysis.loop.simulate import simulate
 
     params = _run_parameters(args)
     scenario = Scenario().with_parameters(params.get(PLANT_NODE), params.get(REFERENCE_NODE),

@@ -13,7 +13,7 @@ import shutil
 import time
 from pathlib import Path
 
-from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, Scenario
+from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS, Scenario
 
 __all__ = ["demo", "SAMPLE"]
 

@@ -5,7 +5,7 @@ Each file has a section per node (``pam_arm_sim``, ``pam_arm_reference``,
 
     pam-arm-sim --ros-args --params-file $(pam-arm params csmc_steps)
 
-The files are generated from :data:`pam_arm_analysis.loop.simulate.PAPER_SCENARIOS`, and a test keeps
+The files are generated from :data:`pam_arm_analysis.loop.scenarios.PAPER_SCENARIOS`, and a test keeps
 them equal to it.
 """
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import yaml
 
-from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, Scenario
+from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS, Scenario
 from pam_arm_common.names import PLANT_NODE
 
 __all__ = ["FOLDER", "NAMES", "path", "render", "write_all"]

@@ -9,7 +9,7 @@ The bag's messages are decoded with the generated message classes
 realtime runs, where the controller uses the newest reference, the newest reference stamped at
 or before the step is taken. The parameters are those the recorder stored for the graph's three
 nodes, by their default names, restricted to the names of their config schemas (what
-:meth:`pam_arm_analysis.loop.simulate.Scenario.parameters` gives).
+:meth:`pam_arm_analysis.loop.scenarios.Scenario.parameters` gives).
 
 ``applied`` (what the plant held over each step) is not on any topic: it is rebuilt from
 ``delta_p`` with the plant's own rules (:class:`pam_arm_sim.plant.Plant`: refusal of bad

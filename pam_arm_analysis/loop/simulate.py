@@ -13,107 +13,25 @@ model, law and RK4 code, with the metrics accumulated on the fly instead of full
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_common.names import (
-    CONTROLLER_NODE,
-    PAPER_LAWS,
-    PLANT_NODE,
-    PROFILES,
-    REFERENCE_NODE,
-    run_name,
-)
-from pam_arm_common.schema import from_parameters, to_parameters
+from pam_arm_analysis.loop.scenarios import Scenario
 from pam_arm_common.simtime import seconds
 from pam_arm_control.controller import SlidingModeController, make_controller
-from pam_arm_control.law import ControllerConfig
-from pam_arm_reference.trajectories import ReferenceConfig, make_reference
+from pam_arm_reference.trajectories import make_reference
 from pam_arm_sim.model import BatchModel, preset
-from pam_arm_sim.plant import BatchPlant, Plant, PlantConfig
+from pam_arm_sim.plant import BatchPlant, Plant
 
-__all__ = ["Scenario", "Run", "simulate", "simulate_batch", "BatchResult", "PAPER_SCENARIOS",
-           "RIG_LEVELS", "RIG_CONTROLLER", "draw_factors"]
+__all__ = ["Run", "simulate", "simulate_batch", "BatchResult", "draw_factors"]
 
 #: Signals of a :class:`Run`, each an array over the controlled steps k = 0..N-1.
 SIGNALS = ("t", "q", "qdot", "tau", "q_d", "qdot_d", "qddot_d",
            "e", "e_dot", "s", "u_eq", "u_sw", "delta_p", "applied",
            "q_measured", "qdot_measured", "acting")
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """Everything a run depends on: the three nodes' parameters."""
-
-    plant: PlantConfig = PlantConfig(mode="lockstep")
-    reference: ReferenceConfig = ReferenceConfig()
-    controller: ControllerConfig = ControllerConfig()
-
-    @classmethod
-    def paper(cls, law: str, profile: str, **plant: object) -> "Scenario":
-        """One of the paper's four runs (section 4): q0 = 1 rad, 5 % uncertainty, dt = 1 ms,
-        sines for 100 s or steps for 60 s."""
-        duration = {"sines": 100.0, "steps": 60.0}[profile]
-        return cls(
-            plant=PlantConfig(mode="lockstep", duration=duration, **plant),
-            reference=ReferenceConfig(profile=profile),
-            controller=ControllerConfig(law=law),
-        )
-
-    def with_parameters(self, plant: dict | None = None, reference: dict | None = None,
-                        controller: dict | None = None) -> "Scenario":
-        """A copy with some ROS-named parameters changed, e.g. ``{"sta.gain": 3.0}``."""
-        return Scenario(
-            from_parameters(PlantConfig, plant or {}, self.plant),
-            from_parameters(ReferenceConfig, reference or {}, self.reference),
-            from_parameters(ControllerConfig, controller or {}, self.controller),
-        )
-
-    def parameters(self) -> dict:
-        """Node name → ROS-named parameters, as the nodes would declare them; empty arrays
-        are left out (ROS cannot type them, and they are the defaults)."""
-        configs = {PLANT_NODE: self.plant, REFERENCE_NODE: self.reference,
-                   CONTROLLER_NODE: self.controller}
-        return {node: {k: v for k, v in to_parameters(c).items() if v != ()}
-                for node, c in configs.items()}
-
-    @property
-    def name(self) -> str:
-        return run_name(self.controller.law, self.reference.profile)
-
-
-PAPER_SCENARIOS = tuple(Scenario.paper(law, profile)
-                        for profile in PROFILES for law in PAPER_LAWS)
-
-#: The rig beyond the paper in four levels, each the plant parameters added to a scenario:
-#: the paper's ideal actuator and sensors; valves that saturate at |ΔP| = P0 = 400 kPa (each
-#: muscle then stays within 0 … 800 kPa); that and a pressure lag of τ = 20 ms; all of that
-#: and a 12-bit encoder (2π/4096 rad) with noise of 1e-4 rad on q and 0.01 rad/s on q̇.
-RIG_LEVELS = {
-    "ideal": {},
-    "limit": {"delta_p_limit": 400.0},
-    "lag": {"delta_p_limit": 400.0, "pressure_time_constant": 0.02},
-    "sensors": {"delta_p_limit": 400.0, "pressure_time_constant": 0.02,
-                "position_resolution": 2 * math.pi / 4096, "position_noise": 1e-4,
-                "velocity_noise": 0.01},
-}
-
-#: The controller that knows the rig of each level (controller parameters beside
-#: :data:`RIG_LEVELS`): from the limit on it clips at the valves' 400 kPa with its integral
-#: conditioned; with the sensors it takes q̇ from the differentiator of the encoder's q, with
-#: L = 2 rad/s² (the rig study's scan: the smallest L that keeps the STA and the ASTA on its
-#: feasible scenarios, whose steps need more than the sines' 0.05 rad/s²).
-RIG_CONTROLLER = {
-    "ideal": {},
-    "limit": {"delta_p_limit": 400.0},
-    "lag": {"delta_p_limit": 400.0},
-    "sensors": {"delta_p_limit": 400.0, "velocity_source": "differentiator",
-                "differentiator.lipschitz": 2.0},
-}
 
 
 @dataclass

@@ -308,7 +308,7 @@ def reproduce(output: Path, runs: dict[str, Run] | None = None,
         ``report.md``, ``metrics.json`` and the PNG figures.
     runs : dict of str to Run, optional
         The paper's runs already made, by :data:`~pam_arm_analysis.paper.study.NAMES` (e.g. read
-        back from bags); the missing ones are simulated with ``simulate.PAPER_SCENARIOS``.
+        back from bags); the missing ones are simulated with ``scenarios.PAPER_SCENARIOS``.
     progress : callable taking a str, optional
         Called with a line of text as the work advances (every 10 % of each run).
     monte_carlo_runs : int

@@ -18,7 +18,8 @@ import numpy as np
 from pam_arm_analysis.loop import metrics
 from pam_arm_analysis.formatting import Progress, quiet
 from pam_arm_analysis.loop.metrics import Metrics, StepResponse
-from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, Run, Scenario, simulate, simulate_batch
+from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS, Scenario
+from pam_arm_analysis.loop.simulate import Run, simulate, simulate_batch
 from pam_arm_common.names import CONTROLLER_NODE, PAPER_LAWS, PLANT_NODE, run_name
 from pam_arm_control.law import StaConditions, SuperTwisting, sta_conditions
 from pam_arm_sim.model import BatchModel, preset

@@ -7,7 +7,8 @@ import functools
 
 import pytest
 
-from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, Run, simulate
+from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS
+from pam_arm_analysis.loop.simulate import Run, simulate
 
 SCENARIOS = {scenario.name: scenario for scenario in PAPER_SCENARIOS}
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from pam_arm import graph
-from pam_arm_analysis.loop.simulate import Scenario, simulate
+from pam_arm_analysis.loop.scenarios import Scenario
+from pam_arm_analysis.loop.simulate import simulate
 
 PAM_ARM = [sys.executable, "-m", "pam_arm.cli"]
 

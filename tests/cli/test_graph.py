@@ -9,7 +9,8 @@ import pytest
 from rclpy.node import Node
 
 from pam_arm import graph
-from pam_arm_analysis.loop.simulate import Scenario, simulate
+from pam_arm_analysis.loop.scenarios import Scenario
+from pam_arm_analysis.loop.simulate import simulate
 
 
 def offline(law: str, duration: float) -> object:

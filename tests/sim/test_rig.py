@@ -12,7 +12,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.loop.simulate import Scenario, simulate, simulate_batch
+from pam_arm_analysis.loop.scenarios import Scenario
+from pam_arm_analysis.loop.simulate import simulate, simulate_batch
 from pam_arm_common.schema import from_parameters
 from pam_arm_sim.model import TABLE_2, TABLE_3, BatchModel, rk4_lag_step
 from pam_arm_sim.plant import BatchPlant, Plant, PlantConfig

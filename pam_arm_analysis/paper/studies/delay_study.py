@@ -38,7 +38,8 @@ from matplotlib.figure import Figure
 
 from pam_arm_analysis.loop import metrics
 from pam_arm_analysis.formatting import LABEL, Progress, fmt, quiet, table
-from pam_arm_analysis.loop.simulate import Run, Scenario, simulate
+from pam_arm_analysis.loop.scenarios import Scenario
+from pam_arm_analysis.loop.simulate import Run, simulate
 from pam_arm_analysis.paper.study import parameter
 from pam_arm_common.names import CONTROLLER_NODE, PAPER_LAWS, PROFILES, run_name
 

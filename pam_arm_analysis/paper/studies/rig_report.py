@@ -27,7 +27,7 @@ from pam_arm_analysis.paper.studies.rig_study import (
     holding_pressure,
     verdict,
 )
-from pam_arm_analysis.loop.simulate import RIG_CONTROLLER, RIG_LEVELS, Scenario
+from pam_arm_analysis.loop.scenarios import RIG_CONTROLLER, RIG_LEVELS, Scenario
 from pam_arm_common.names import PROFILES
 from pam_arm_reference.trajectories import make_reference
 from pam_arm_sim.model import preset

@@ -2,7 +2,7 @@
 
 The paper's laws assume an ideal actuator and a measured velocity. A rig has valves that
 saturate, a pressure that lags the command, and an encoder instead of a tachometer
-(:data:`~pam_arm_analysis.loop.simulate.RIG_LEVELS`). This study runs every law of
+(:data:`~pam_arm_analysis.loop.scenarios.RIG_LEVELS`). This study runs every law of
 :func:`law_variants` on each rig level, in the paper's scenarios and in a *feasible* one that
 stays where the valves can hold the arm against gravity, and scores each run against the
 truth (the plant's q, not what the encoder says):
@@ -34,14 +34,8 @@ from pam_arm_analysis.loop import metrics
 from pam_arm_analysis.paper.studies.delay_study import LOST, SETTLE, tracking_window
 from pam_arm_analysis.sweeps.engine import Engine
 from pam_arm_analysis.formatting import Progress, quiet
-from pam_arm_analysis.loop.simulate import (
-    RIG_CONTROLLER,
-    RIG_LEVELS,
-    Run,
-    Scenario,
-    draw_factors,
-    simulate,
-)
+from pam_arm_analysis.loop.scenarios import RIG_CONTROLLER, RIG_LEVELS, Scenario
+from pam_arm_analysis.loop.simulate import Run, draw_factors, simulate
 from pam_arm_common.names import PROFILES
 from pam_arm_reference.trajectories import ReferenceConfig
 from pam_arm_sim.model import Model, preset
@@ -133,7 +127,7 @@ def feasible_scenario(profile: str, law: str = "csmc") -> Scenario:
 
 def law_variants(limit: float) -> dict[str, dict]:
     """The laws compared, by report name → controller parameters on top of the level's
-    :data:`~pam_arm_analysis.loop.simulate.RIG_CONTROLLER`, on a rig whose valves stop at
+    :data:`~pam_arm_analysis.loop.scenarios.RIG_CONTROLLER`, on a rig whose valves stop at
     ``limit`` [kPa] (0 = none). The conditioned laws are told that limit (their integral, and
     the ASTA's gain, stop winding up while the command saturates), the unconditioned ones
     not; without a limit they are the same, so the conditioned ones are left out. The CSMC

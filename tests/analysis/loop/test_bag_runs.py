@@ -12,7 +12,8 @@ from rclpy.serialization import deserialize_message
 from pam_arm import graph
 from pam_arm_analysis.loop import metrics
 from pam_arm_analysis.loop.runs import read_run
-from pam_arm_analysis.loop.simulate import Scenario, simulate
+from pam_arm_analysis.loop.scenarios import Scenario
+from pam_arm_analysis.loop.simulate import simulate
 from pam_arm_bag import BagReader
 from pam_arm_common.endpoints import message_class
 from pam_arm_common.ros import run

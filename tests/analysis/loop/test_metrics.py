@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.loop.simulate import Run, Scenario, simulate
+from pam_arm_analysis.loop.scenarios import Scenario
+from pam_arm_analysis.loop.simulate import Run, simulate
 from pam_arm_sim.model import TABLE_3
 
 DT = 0.001

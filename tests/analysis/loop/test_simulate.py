@@ -8,14 +8,8 @@ import numpy as np
 import pytest
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.loop.simulate import (
-    PAPER_SCENARIOS,
-    BatchResult,
-    Scenario,
-    draw_factors,
-    simulate,
-    simulate_batch,
-)
+from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS, Scenario
+from pam_arm_analysis.loop.simulate import BatchResult, draw_factors, simulate, simulate_batch
 from pam_arm_control.controller import SlidingModeController
 from pam_arm_control.law import Csmc
 from pam_arm_reference.trajectories import Sines, Steps

@@ -17,7 +17,8 @@ from pam_arm_analysis.paper.studies import delay_study
 from pam_arm_analysis.loop import metrics
 from pam_arm_analysis.paper import report
 from pam_arm_analysis.formatting import fmt
-from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, simulate
+from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS
+from pam_arm_analysis.loop.simulate import simulate
 from pam_arm_sim.model import preset
 from pam_arm_sim.plant import Plant
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, Scenario, simulate, simulate_batch
+from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS, Scenario
+from pam_arm_analysis.loop.simulate import simulate, simulate_batch
 from pam_arm_sim.model import TABLE_3
 
 RELAY_FLIP = 2.0 * 1.0 / TABLE_3.b  # 2k/b ≈ 103 kPa, the CSMC's own jumps

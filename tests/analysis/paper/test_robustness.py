@@ -19,7 +19,8 @@ from pam_arm_analysis.paper import report  # noqa: E402
 
 from pam_arm_analysis.paper.studies import robustness, robustness_text  # noqa: E402
 from pam_arm_analysis.paper.studies.robustness import MAPS, SPREAD  # noqa: E402
-from pam_arm_analysis.loop.simulate import Scenario, simulate  # noqa: E402
+from pam_arm_analysis.loop.scenarios import Scenario  # noqa: E402
+from pam_arm_analysis.loop.simulate import simulate  # noqa: E402
 from pam_arm_analysis.sweeps.sweep_spec import run_generator  # noqa: E402
 from pam_arm_sim.model import Model, preset  # noqa: E402
 
