@@ -86,14 +86,15 @@ def cmd_lifecycle(args) -> int:
 
 def cmd_simulate(args) -> int:
     from pam_arm_analysis.loop import metrics
-    from pam_arm_analysis.loop.scenarios import Scenario
+    from pam_arm_analysis.loop.scenarios import PAPER_DURATIONS, Scenario
     from pam_arm_analysis.loop.simulate import simulate
 
     params = _run_parameters(args)
     scenario = Scenario().with_parameters(params.get(PLANT_NODE), params.get(REFERENCE_NODE),
                                           params.get(CONTROLLER_NODE))
     if scenario.plant.duration == 0:
-        scenario = scenario.with_parameters({"duration": 100.0 if scenario.reference.profile == "sines" else 60.0})
+        duration = PAPER_DURATIONS[scenario.reference.profile]
+        scenario = scenario.with_parameters({"duration": duration})
     run = simulate(scenario)
     print(json.dumps(metrics.compute(run).to_dict(), indent=2))
     return 0

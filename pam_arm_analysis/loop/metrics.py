@@ -8,7 +8,7 @@ as the plant holds ΔP), the last for the median step.
 
 Choices, and why
 ----------------
-* **Tracking**: RMS and max |e| over t ≥ ``settle`` (default 10 s, as
+* **Tracking**: RMS and max |e| over t ≥ ``settle`` (default :data:`SETTLE` = 10 s, as
   :func:`~pam_arm_analysis.loop.simulate.simulate_batch`), so the reaching phase from q0 = 1 rad does
   not dominate the figure of the tracking itself.
 * **Chattering index**: the total variation of ΔP per second, Σ_k |ΔP_{k+1} − ΔP_k| / T over
@@ -33,7 +33,7 @@ Choices, and why
   two differ); the largest |s| of the opposite sign after the first crossing; the time from
   which |e| stays below ``e_tolerance``; and, where q_d is constant over the segment, the
   overshoot of q past the new level.
-* **Pressure**: peak |ΔP| and the time with |ΔP| > P0 = 400 kPa (Table 2): a muscle at
+* **Pressure**: peak |ΔP| and the time with |ΔP| > :data:`P0` = 400 kPa (Table 2): a muscle at
   P0 ∓ ΔP would need a negative absolute pressure, which no real muscle can do.
 
 All metrics read the controller's command ``delta_p`` (as the paper plots it), not the
@@ -48,12 +48,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pam_arm_sim.model import TABLE_2
+
 __all__ = ["Metrics", "StepResponse", "compute", "detect_steps", "step_responses",
            "tracking_error", "total_variation_rate", "high_frequency_share", "high_frequency",
-           "time_above", "disturbance", "P0", "UNITS"]
+           "time_above", "disturbance", "P0", "SETTLE", "UNITS"]
 
-#: Initial muscle pressure of Table 2 [kPa]: |ΔP| above it means a negative absolute pressure.
-P0 = 400.0
+#: Initial muscle pressure P0 of Table 2 [kPa] (P0b and P0t are equal): |ΔP| above it means
+#: a negative absolute pressure.
+P0 = TABLE_2.P0b
+#: Tracking and spectra are measured from this time on [s], so that the reaching phase from
+#: q0 = 1 rad does not dominate the figure of the tracking itself.
+SETTLE = 10.0
 
 
 @dataclass(frozen=True)
@@ -147,7 +153,7 @@ def _check(t: np.ndarray, *signals: np.ndarray) -> None:
             raise ValueError(f"a signal of shape {x.shape} does not match t of shape {t.shape}")
 
 
-def tracking_error(t, e, settle: float = 10.0) -> tuple[float, float]:
+def tracking_error(t, e, settle: float = SETTLE) -> tuple[float, float]:
     """RMS and max of |e| over t ≥ ``settle``, time-weighted by each sample's hold.
 
     Returns
@@ -306,7 +312,7 @@ def step_responses(t, q, q_d, e, s, step_times=None, s_threshold: float = 0.01,
     return tuple(out)
 
 
-def compute(run, settle: float = 10.0, cutoff: float = 10.0, p0: float = P0,
+def compute(run, settle: float = SETTLE, cutoff: float = 10.0, p0: float = P0,
             s_threshold: float = 0.01, e_tolerance: float = 0.01, step_times=None,
             jump: float = 0.01) -> Metrics:
     """The :class:`Metrics` of a run, from its arrays only.

@@ -11,11 +11,14 @@ or before the step is taken. The parameters are those the recorder stored for th
 nodes, by their default names, restricted to the names of their config schemas (what
 :meth:`pam_arm_analysis.loop.scenarios.Scenario.parameters` gives).
 
-``applied`` (what the plant held over each step) is not on any topic: it is rebuilt from
+``applied`` (the command the plant held over each step, after delay and clip) is rebuilt from
 ``delta_p`` with the plant's own rules (:class:`pam_arm_sim.plant.Plant`: refusal of bad
-commands, ``command_delay``, ``delta_p_limit``, from the stored plant parameters). That is
-exact in lockstep; in realtime the plant holds whatever command is newest at its step, which
-a bag cannot tell exactly.
+commands, ``command_delay``, ``delta_p_limit``, from the stored plant parameters). The plant
+publishes what it did on ``plant_state`` (the command held before the clip, the ΔP_a acting
+at t_k), but a run is read from the four topics of :data:`RUN_TOPICS` alone, so that bags
+recorded without ``plant_state`` read alike; ``acting`` is then left out (None). The rebuilt
+``applied`` is exact in lockstep; in realtime the plant holds whatever command is newest at
+its step, which ``delta_p`` alone cannot tell exactly.
 """
 
 from __future__ import annotations
@@ -31,23 +34,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
+from pam_arm_analysis.loop.scenarios import NODE_CONFIGS
 from pam_arm_analysis.loop.simulate import Run
 from pam_arm_bag import BagReader
-from pam_arm_common.names import (CONTROLLER_NODE, CONTROLLER_STATE, DELTA_P, JOINT_STATES,
-                                  PLANT_NODE, REFERENCE, REFERENCE_NODE, STATE_FIELDS)
+from pam_arm_common.names import (CONTROLLER_STATE, DELTA_P, JOINT_STATES, PLANT_NODE,
+                                  REFERENCE, STATE_FIELDS)
 from pam_arm_common.schema import from_parameters, specs
 from pam_arm_common.simtime import stamp_to_ns
-from pam_arm_control.law import ControllerConfig
-from pam_arm_reference.trajectories import ReferenceConfig
 from pam_arm_sim.plant import Plant, PlantConfig
 
-__all__ = ["read_run", "run_topics", "RUN_TOPICS", "NODE_CONFIGS"]
+__all__ = ["read_run", "run_topics", "RUN_TOPICS"]
 
 #: The topics a run is made of, by their relative names.
 RUN_TOPICS = (JOINT_STATES, REFERENCE, DELTA_P, CONTROLLER_STATE)
-#: The graph's nodes (default names) and the config schema of each.
-NODE_CONFIGS = {PLANT_NODE: PlantConfig, REFERENCE_NODE: ReferenceConfig,
-                CONTROLLER_NODE: ControllerConfig}
 
 
 def run_topics(topics: Iterable[str], namespace: str | None = None) -> dict[str, str]:

@@ -193,8 +193,8 @@ def draw_factors(runs: int, uncertainty: float, seed: int = 0) -> np.ndarray:
 
 
 def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
-                   factors: np.ndarray | None = None, settle: float = 10.0,
-                   p0: float = 400.0, steps: int | None = None,
+                   factors: np.ndarray | None = None, settle: float = metrics.SETTLE,
+                   p0: float = metrics.P0, steps: int | None = None,
                    progress: Callable[[int, int], None] | None = None,
                    every_metric: bool = False) -> BatchResult:
     """R closed loops at once, each with its own true plant, for Monte Carlo studies.

@@ -132,7 +132,7 @@ def _monte_carlo(scenario: Scenario, runs: int, seed: int, duration: float | Non
     if duration is not None:
         scenario = scenario.with_parameters(plant={"duration": duration})
     n = scenario.plant.steps
-    settle = min(10.0, scenario.plant.duration / 2)
+    settle = min(metrics.SETTLE, scenario.plant.duration / 2)
     what = (f"Monte Carlo {scenario.controller.law}, {runs} runs × "
             f"{n * scenario.plant.dt:g} s")
     start = time.perf_counter()

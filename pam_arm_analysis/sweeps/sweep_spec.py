@@ -30,7 +30,6 @@ the run's own generator, spawned from ``seed`` by its global index
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import math
 import numbers
 from dataclasses import dataclass
@@ -41,28 +40,26 @@ import yaml
 
 from pam_arm_common.names import CONTROLLER_NODE, PLANT_NODE, PROFILES, REFERENCE_NODE
 from pam_arm_common.schema import from_parameters, specs, to_parameters
-from pam_arm_control.law import ControllerConfig
 from pam_arm_reference.trajectories import ReferenceConfig
 from pam_arm_sim.plant import PlantConfig
 
-from pam_arm_analysis.loop.simulate import Scenario, simulate_batch
+from pam_arm_analysis.loop.metrics import SETTLE
+from pam_arm_analysis.loop.scenarios import NODE_CONFIGS as NODES
+from pam_arm_analysis.loop.scenarios import PAPER_DURATIONS, Scenario
 
 __all__ = ["SweepSpec", "SpecError", "NODES", "load", "parse", "parse_runs", "check_point",
            "check_value", "parameter_key", "fail", "integer", "number", "read", "run_generator",
            "run_factors"]
 
-#: The nodes whose parameters a sweep sets, and the config class that checks them.
-NODES = {PLANT_NODE: PlantConfig, REFERENCE_NODE: ReferenceConfig,
-         CONTROLLER_NODE: ControllerConfig}
 TOP_KEYS = ("scenario", "base", "grid", "draws", "spread", "seed", "metrics")
 #: ``metrics``: every figure of ``pam-arm simulate`` (from each run's traces), or only those
 #: the batch accumulates on the fly (no traces: wider batches, faster).
 METRIC_SETS = ("all", "batch")
 SCENARIO_KEYS = ("profile", "duration", "settle")
-#: Length of a run when the scenario gives none [s]: as ``pam-arm simulate``.
-DEFAULT_DURATION = {"sines": 100.0, "steps": 60.0}
-#: Tracking metrics over t >= settle by default: simulate_batch's own default.
-DEFAULT_SETTLE = inspect.signature(simulate_batch).parameters["settle"].default
+#: Length of a run when the scenario gives none [s]: the paper's, as ``pam-arm simulate``.
+DEFAULT_DURATION = PAPER_DURATIONS
+#: Tracking metrics over t >= settle by default: as every metric of the project.
+DEFAULT_SETTLE = SETTLE
 #: Largest |spread|: the schema's bound on ``uncertainty`` (a δ must keep its sign).
 MAX_SPREAD = next(s.high for s in specs(PlantConfig) if s.name == "uncertainty")
 

@@ -37,6 +37,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from pam_arm_analysis.loop import metrics
+from pam_arm_analysis.loop.metrics import SETTLE
 from pam_arm_analysis.formatting import LABEL, Progress, fmt, quiet, table
 from pam_arm_analysis.loop.scenarios import Scenario
 from pam_arm_analysis.loop.simulate import Run, simulate
@@ -50,9 +51,6 @@ __all__ = ["DELAYS_MS", "LOST", "SETTLE", "Point", "DelayStudy", "scenario", "me
 DELAYS_MS = (0, 1, 2, 5, 10)
 #: RMS tracking error on the sines [rad] above which a law has stopped tracking.
 LOST = 0.05
-#: Tracking is measured from this time on [s] (and over the last this-many seconds of each
-#: level of the steps).
-SETTLE = 10.0
 
 
 def scenario(law: str, profile: str, delay_ms: int) -> Scenario:

@@ -31,7 +31,8 @@ from functools import partial
 import numpy as np
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.paper.studies.delay_study import LOST, SETTLE, tracking_window
+from pam_arm_analysis.loop.metrics import P0, SETTLE
+from pam_arm_analysis.paper.studies.delay_study import LOST, tracking_window
 from pam_arm_analysis.sweeps.engine import Engine
 from pam_arm_analysis.formatting import Progress, quiet
 from pam_arm_analysis.loop.scenarios import RIG_CONTROLLER, RIG_LEVELS, Scenario
@@ -46,7 +47,7 @@ __all__ = ["LIMITS", "SETTLE", "E_TOLERANCE", "LOST", "holding_pressure", "feasi
            "verdict"]
 
 #: Valve limits of the feasible workspace [kPa]: P0 (each muscle within 0 … 2·P0) and more.
-LIMITS = (400.0, 600.0)
+LIMITS = (P0, 1.5 * P0)
 #: |e| counted as recovered [rad] (0.57°).
 E_TOLERANCE = 0.01
 #: Saturated stretches closer than this are one [s].

@@ -35,6 +35,7 @@ from matplotlib.lines import Line2D
 
 from pam_arm_analysis.paper.studies.delay_study import LOST
 from pam_arm_analysis.formatting import LABEL, Progress, fmt, quiet
+from pam_arm_analysis.loop.metrics import SETTLE
 from pam_arm_analysis.paper.study import _ticker
 from pam_arm_analysis.sweeps.sweep import sweep
 from pam_arm_analysis.sweeps.sweep_map import Map, compute_map, heatmap
@@ -50,8 +51,6 @@ __all__ = ["Axis", "Definition", "MAPS", "METRIC", "DURATION", "SETTLE", "DRAWS"
 METRIC = "rms_error"
 #: Length of each run [s]: the paper's sines (eq. 32, 100 s) cut to fit the demo's time.
 DURATION = 20.0
-#: Tracking is measured from this time on [s], as in the delay study.
-SETTLE = 10.0
 #: Monte Carlo draws per grid point, and their spread around 1 + uncertainty (±5 % of Table 3,
 #: as the report's Monte Carlo study).
 DRAWS = 10
