@@ -18,7 +18,8 @@ import numpy as np
 from pam_arm_analysis.loop import metrics
 from pam_arm_analysis.formatting import Progress, quiet
 from pam_arm_analysis.loop.metrics import Metrics, StepResponse
-from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, Run, Scenario, simulate, simulate_batch
+from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS, Scenario
+from pam_arm_analysis.loop.simulate import Run, simulate, simulate_batch
 from pam_arm_common.names import CONTROLLER_NODE, PAPER_LAWS, PLANT_NODE, run_name
 from pam_arm_control.law import StaConditions, SuperTwisting, sta_conditions
 from pam_arm_sim.model import BatchModel, preset
@@ -131,7 +132,7 @@ def _monte_carlo(scenario: Scenario, runs: int, seed: int, duration: float | Non
     if duration is not None:
         scenario = scenario.with_parameters(plant={"duration": duration})
     n = scenario.plant.steps
-    settle = min(10.0, scenario.plant.duration / 2)
+    settle = min(metrics.SETTLE, scenario.plant.duration / 2)
     what = (f"Monte Carlo {scenario.controller.law}, {runs} runs × "
             f"{n * scenario.plant.dt:g} s")
     start = time.perf_counter()
