@@ -40,7 +40,8 @@ from rclpy.node import Node  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from pam_arm import graph  # noqa: E402
-from pam_arm_common.ros import settle_garbage_collector, wall_timer  # noqa: E402
+from pam_arm_common.ros.clocks import wall_timer  # noqa: E402
+from pam_arm_common.ros.realtime import settle_garbage_collector  # noqa: E402
 
 STAMP_TOPIC = "bench_stamp"
 

@@ -45,7 +45,8 @@ from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
 import sameio  # noqa: E402  (benchmarks/, beside this script)
 from pam_arm import graph  # noqa: E402
-from pam_arm_common.ros import LOOP_QOS, settle_garbage_collector  # noqa: E402
+from pam_arm_common.ros.qos import LOOP_QOS  # noqa: E402
+from pam_arm_common.ros.realtime import settle_garbage_collector  # noqa: E402
 from pam_arm_sim.node import PlantNode  # noqa: E402
 
 # -- the bare floor ----------------------------------------------------------------------
@@ -55,7 +56,7 @@ import sys, rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
-from pam_arm_common.ros import LOOP_QOS
+from pam_arm_common.ros.qos import LOOP_QOS
 role = sys.argv[1]
 rclpy.init()
 node = Node("bare_" + role)
@@ -239,7 +240,7 @@ def realtime(seconds: float) -> dict:
     others = graph.build(ctx, {"pam_arm_controller": {"law": "sta"}})[:-1]
     for n in others:
         ex.add_node(n)
-    settle_garbage_collector()  # as pam_arm_common.ros.run does
+    settle_garbage_collector()  # as pam_arm_common.ros.process.run does
     while not plant.started:
         ex.spin_once(timeout_sec=0.05)
     t0 = time.monotonic()

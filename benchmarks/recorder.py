@@ -62,7 +62,7 @@ def source(seconds: float) -> None:
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     from pam_arm_common.names import STATE_FIELDS
-    from pam_arm_common.ros import LOOP_QOS
+    from pam_arm_common.ros.qos import LOOP_QOS
 
     rclpy.init()
     node = rclpy.create_node("bench_source")
@@ -193,7 +193,7 @@ def replay_timing(folder: Path) -> tuple[np.ndarray, str]:
     from rclpy.experimental import EventsExecutor
     from rclpy.subscription import Subscription
 
-    from pam_arm_common.endpoints import message_class
+    from pam_arm_common.ros.messages import message_class
 
     with BagReader(folder) as r:
         topics = [t for t in LOOP_TOPICS if t in r.topics]

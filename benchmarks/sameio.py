@@ -67,7 +67,8 @@ def bare(role: str, seconds: float, priority: int) -> None:
 
     from pam_arm_common import wire
     from pam_arm_common.names import JOINT, PLANT_STATE_FIELDS, STATE_FIELDS
-    from pam_arm_common.ros import LOOP_QOS, process_threads, settle_garbage_collector
+    from pam_arm_common.ros.qos import LOOP_QOS
+    from pam_arm_common.ros.realtime import process_threads, settle_garbage_collector
 
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     rclpy.init()
@@ -153,7 +154,7 @@ class Probe:
 
         from pam_arm_common import wire
         from pam_arm_common.names import JOINT, STATE_FIELDS
-        from pam_arm_common.ros import LOOP_QOS
+        from pam_arm_common.ros.qos import LOOP_QOS
 
         self.node = rclpy.create_node("sameio_probe", context=context)
         state_in, cs_in = wire.joint_state(JOINT), wire.float64_array(STATE_FIELDS)

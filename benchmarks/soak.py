@@ -53,8 +53,8 @@ from rclpy.task import Future  # noqa: E402
 
 from pam_arm import graph  # noqa: E402
 from sameio import cpu_seconds  # noqa: E402  (benchmarks/, beside this script)
-from pam_arm_common.endpoints import message_class  # noqa: E402
-from pam_arm_common.ros import LOOP_QOS  # noqa: E402
+from pam_arm_common.ros.messages import message_class  # noqa: E402
+from pam_arm_common.ros.qos import LOOP_QOS  # noqa: E402
 
 LOOP_TOPICS = {
     "/joint_states": "sensor_msgs/msg/JointState",

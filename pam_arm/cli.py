@@ -65,7 +65,7 @@ def cmd_run(args) -> int:
     if args.processes:
         cmds = graph.commands(params, args.namespace, record, args.params_file, args.live)
         return graph.run_processes(cmds)
-    from pam_arm_common.ros import run
+    from pam_arm_common.ros.process import run
 
     ros_args = ["--ros-args", "--params-file", str(args.params_file)] if args.params_file else None
     return run(lambda context: graph.build(context, params, args.namespace, record, args.live),

@@ -1,6 +1,6 @@
 """A one-shot command-line client as a node (``pam-arm param``, ``pam-arm lifecycle``): it waits
 for a running node's services, asks, prints the answer, and finishes with the command's exit
-code, run by the shared :func:`pam_arm_common.ros.run`.
+code, run by the shared :func:`pam_arm_common.ros.process.run`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import time
 from rclpy.node import Node
 from rclpy.task import Future
 
-from pam_arm_common.ros import wall_timer
+from pam_arm_common.ros.clocks import wall_timer
 
 __all__ = ["ClientNode"]
 

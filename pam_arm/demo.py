@@ -24,7 +24,7 @@ SAMPLE = Scenario.paper("sta", "steps").with_parameters(
 
 def _record(scenario: Scenario, bag: Path, processes: bool) -> int:
     from pam_arm import graph
-    from pam_arm_common.ros import run
+    from pam_arm_common.ros.process import run
 
     if bag.exists():
         if not (bag / "metadata.yaml").exists():

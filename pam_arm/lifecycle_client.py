@@ -18,7 +18,7 @@ from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 
 from pam_arm.client_node import ClientNode
-from pam_arm_common.ros import run
+from pam_arm_common.ros.process import run
 from pam_arm_control.lifecycle import PRIMARY_GOALS
 
 __all__ = ["ACTIONS", "LifecycleClientNode", "lifecycle_command"]

@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 from pam_arm.client_node import ClientNode
-from pam_arm_common.ros import run
+from pam_arm_common.ros.process import run
 
 __all__ = ["ParamClientNode", "param_command"]
 

@@ -10,7 +10,8 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from pam_arm_common.diagnostics import DIAGNOSTICS, LEVELS
-from pam_arm_common.ros import run, wall_timer
+from pam_arm_common.ros.clocks import wall_timer
+from pam_arm_common.ros.process import run
 
 __all__ = ["StatusNode", "status_command", "render"]
 

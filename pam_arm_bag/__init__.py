@@ -22,7 +22,7 @@ and on the ROS side:
   :mod:`~pam_arm_bag.playback` for its timing.
 
 The rclpy side of QoS and message classes, which a live bridge needs too, is in
-:mod:`pam_arm_common.endpoints`.
+:mod:`pam_arm_common.ros.qos` and :mod:`pam_arm_common.ros.messages`.
 """
 
 from pam_arm_bag.errors import (

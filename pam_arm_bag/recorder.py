@@ -43,7 +43,7 @@ from rclpy.subscription import Subscription
 from pam_arm_bag.errors import BagError
 from pam_arm_bag.peer_parameters import PeerParameters
 from pam_arm_bag.writer import BagWriter
-from pam_arm_common.endpoints import adapt_request_to_offers, message_class, qos_from_profile
+from pam_arm_common.diagnostics import WARN, Report
 from pam_arm_common.names import (
     CLOCK,
     CONTROLLER_STATE,
@@ -53,8 +53,11 @@ from pam_arm_common.names import (
     RECORDER_NODE,
     REFERENCE,
 )
-from pam_arm_common.diagnostics import WARN, Diagnostics, Report
-from pam_arm_common.ros import StartupError, run, use_sim_time_by_default
+from pam_arm_common.ros.diagnostics import Diagnostics
+from pam_arm_common.ros.messages import message_class
+from pam_arm_common.ros.parameters import use_sim_time_by_default
+from pam_arm_common.ros.process import StartupError, run
+from pam_arm_common.ros.qos import adapt_request_to_offers, qos_from_profile
 
 __all__ = ["RecorderNode", "main", "GRAPH_TOPICS", "ALWAYS", "PARAMETER_EVENTS"]
 
@@ -340,7 +343,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``pam-arm-record [--ros-args -p output:=run1 -p topics:="[joint_states, delta_p]"]``;
-    runs until SIGINT or SIGTERM, then closes the bag (:func:`pam_arm_common.ros.run`)."""
+    runs until SIGINT or SIGTERM, then closes the bag (:func:`pam_arm_common.ros.process.run`)."""
 
     def build(context) -> list[Node]:
         try:

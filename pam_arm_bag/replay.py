@@ -43,9 +43,11 @@ from std_srvs.srv import Trigger
 from pam_arm_bag.errors import BagError
 from pam_arm_bag.playback import Pacer, Stopped, prefetched
 from pam_arm_bag.reader import BagReader
-from pam_arm_common.endpoints import adapt_offer_to_recorded_offers, message_class
 from pam_arm_common.names import CLOCK, MODES, PLANT_NODE, REALTIME
-from pam_arm_common.ros import run, wall_timer
+from pam_arm_common.ros.clocks import wall_timer
+from pam_arm_common.ros.messages import message_class
+from pam_arm_common.ros.process import run
+from pam_arm_common.ros.qos import adapt_offer_to_recorded_offers
 
 __all__ = ["ReplayNode", "ReplayStats", "replayed_topics", "main", "parse_arguments"]
 
@@ -90,7 +92,7 @@ class ReplayNode(Node):
 
     Played in the caller's thread by :meth:`play`, or in a thread of its own by :meth:`start`
     while an executor spins the node (the console script, on
-    :func:`pam_arm_common.ros.run`), as ``ros2 bag play`` has its own playing thread.
+    :func:`pam_arm_common.ros.process.run`), as ``ros2 bag play`` has its own playing thread.
 
     Parameters
     ----------
@@ -304,7 +306,7 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the replay (see the module docstring) on :func:`pam_arm_common.ros.run`, until the
+    """Run the replay (see the module docstring) on :func:`pam_arm_common.ros.process.run`, until the
     bag is played or SIGINT / SIGTERM; returns the exit code."""
     argv = list(sys.argv[1:] if args is None else args)
     opts = parse_arguments(remove_ros_args(["pam-arm-replay", *argv])[1:])

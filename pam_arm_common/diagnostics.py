@@ -1,26 +1,20 @@
-"""``/diagnostics`` from every node, as ``diagnostic_updater`` publishes them: one
-``diagnostic_msgs/DiagnosticArray`` a second (wall time) holding the node's status, named
-``"<node>: <task>"``, with a level (OK, WARN, ERROR), a one-line message and key/values.
+"""How a node is doing, as a value: the levels of ``/diagnostics`` and a :class:`Report`.
 
-A node hands :class:`Diagnostics` a function returning a :class:`Report`; nothing else of
-ROS is needed to say how a node is doing, so the reports are tested as plain values.
+No ROS here. Every node says how each of its tasks is doing in a :class:`Report` (a level, a
+one-line message, key/values), tested as a plain value; :mod:`pam_arm_common.ros.diagnostics`
+publishes it as ``diagnostic_updater`` does: one ``diagnostic_msgs/DiagnosticArray`` a second
+on :data:`DIAGNOSTICS`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.node import Node
+__all__ = ["OK", "WARN", "ERROR", "LEVELS", "DIAGNOSTICS", "Report"]
 
-from pam_arm_common.ros import wall_timer
-
-__all__ = ["OK", "WARN", "ERROR", "STALE", "LEVELS", "DIAGNOSTICS", "Report", "Diagnostics",
-           "status_message"]
-
-OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
-                          DiagnosticStatus.STALE)
+#: The levels of ``diagnostic_msgs/DiagnosticStatus`` (its constants OK, WARN, ERROR, STALE),
+#: as the bytes rclpy gives them.
+OK, WARN, ERROR, STALE = b"\x00", b"\x01", b"\x02", b"\x03"
 #: Level → its name, as ``ros2 topic echo /diagnostics`` readers know them.
 LEVELS = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
 #: The topic, absolute as in ROS (aggregators and Foxglove's panel read it there).
@@ -39,26 +33,3 @@ class Report:
         """Raise the level to ``level`` (if higher), with ``message`` as the reason."""
         if level > self.level:
             self.level, self.message = level, message
-
-
-def status_message(node: Node, task: str, report: Report) -> DiagnosticStatus:
-    return DiagnosticStatus(
-        level=report.level, name=f"{node.get_name()}: {task}", message=report.message,
-        hardware_id=node.get_fully_qualified_name(),
-        values=[KeyValue(key=k, value=str(v)) for k, v in report.values.items()])
-
-
-class Diagnostics:
-    """Publishes ``task``'s :class:`Report` on ``/diagnostics`` every ``period`` s of wall time
-    (a node whose loop is stalled on sim time must still say so)."""
-
-    def __init__(self, node: Node, task: str, report: Callable[[], Report],
-                 period: float = 1.0) -> None:
-        self._node, self._task, self._report = node, task, report
-        self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
-        self._timer = wall_timer(node, period, self.publish)
-
-    def publish(self) -> None:
-        msg = DiagnosticArray(status=[status_message(self._node, self._task, self._report())])
-        msg.header.stamp = self._node.get_clock().now().to_msg()
-        self._pub.publish(msg)

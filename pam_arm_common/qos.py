@@ -1,7 +1,7 @@
 """QoS profiles as values: policy names as in rmw, durations in ns. No ROS here.
 
 This is the form rosbag2 stores a topic's offered profiles in (:mod:`pam_arm_bag.metadata`
-writes and reads its YAML); :mod:`pam_arm_common.endpoints` converts it to and from rclpy's
+writes and reads its YAML); :mod:`pam_arm_common.ros.qos` converts it to and from rclpy's
 ``QoSProfile`` for every tool that makes endpoints for topics found at run time.
 """
 

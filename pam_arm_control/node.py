@@ -41,7 +41,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from pam_arm_common import wire
-from pam_arm_common.diagnostics import WARN, Diagnostics, Report
+from pam_arm_common.diagnostics import WARN, Report
 from pam_arm_common.names import (
     CONTROLLER_NODE,
     CONTROLLER_STATE,
@@ -52,16 +52,12 @@ from pam_arm_common.names import (
     REFERENCE,
     STATE_FIELDS,
 )
-from pam_arm_common.ros import (
-    LOOP_QOS,
-    ConfigParameters,
-    process_threads,
-    realtime_priority,
-    run,
-    use_sim_time_by_default,
-    wall_timer,
-)
-from pam_arm_common.sim_clock import SimClock
+from pam_arm_common.ros.clocks import SimClock, wall_timer
+from pam_arm_common.ros.diagnostics import Diagnostics
+from pam_arm_common.ros.parameters import ConfigParameters, use_sim_time_by_default
+from pam_arm_common.ros.process import run
+from pam_arm_common.ros.qos import LOOP_QOS
+from pam_arm_common.ros.realtime import process_threads, realtime_priority
 from pam_arm_common.simtime import seconds
 from pam_arm_control.controller import SlidingModeController, gain_conditions, make_controller
 from pam_arm_control.inbox import Answer, Inbox

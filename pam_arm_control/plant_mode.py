@@ -17,7 +17,9 @@ from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 
 from pam_arm_common.names import MODES, REALTIME
-from pam_arm_common.ros import destroy_parameter_client, matched, reaches_all, wall_timer
+from pam_arm_common.ros.clocks import wall_timer
+from pam_arm_common.ros.graph import matched, reaches_all
+from pam_arm_common.ros.parameters import destroy_parameter_client
 
 __all__ = ["PlantMode"]
 

@@ -36,8 +36,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
-from pam_arm_common.diagnostics import ERROR, WARN, Diagnostics, Report
-from pam_arm_common.endpoints import adapt_request_to_offers, message_class, qos_from_profile
+from pam_arm_common.diagnostics import ERROR, WARN, Report
 from pam_arm_common.msgdefs import message_definition
 from pam_arm_common.names import (
     ARM_MARKERS,
@@ -47,13 +46,12 @@ from pam_arm_common.names import (
     JOINT_STATES,
     REFERENCE,
 )
-from pam_arm_common.ros import (
-    ConfigParameters,
-    StartupError,
-    run,
-    use_sim_time_by_default,
-    wall_timer,
-)
+from pam_arm_common.ros.clocks import wall_timer
+from pam_arm_common.ros.diagnostics import Diagnostics
+from pam_arm_common.ros.messages import message_class
+from pam_arm_common.ros.parameters import ConfigParameters, use_sim_time_by_default
+from pam_arm_common.ros.process import StartupError, run
+from pam_arm_common.ros.qos import adapt_request_to_offers, qos_from_profile
 from pam_arm_live.config import BridgeConfig, rate_for
 from pam_arm_live.marker_msgs import arm_markers
 from pam_arm_live.parameters import ParameterMirror

@@ -17,15 +17,11 @@ from trajectory_msgs.msg import JointTrajectory
 
 from pam_arm_common import wire
 from pam_arm_common.names import CLOCK, JOINT, REFERENCE, REFERENCE_NODE
-from pam_arm_common.ros import (
-    LOOP_QOS,
-    ConfigParameters,
-    reaches_all,
-    run,
-    use_sim_time_by_default,
-    wall_timer,
-)
-from pam_arm_common.sim_clock import SimClock
+from pam_arm_common.ros.clocks import SimClock, wall_timer
+from pam_arm_common.ros.graph import reaches_all
+from pam_arm_common.ros.parameters import ConfigParameters, use_sim_time_by_default
+from pam_arm_common.ros.process import run
+from pam_arm_common.ros.qos import LOOP_QOS
 from pam_arm_common.simtime import ns_to_sec_nanosec, seconds
 from pam_arm_reference.trajectories import ReferenceConfig, make_reference
 

@@ -32,12 +32,25 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from pam_arm_common import wire
-from pam_arm_common.names import (CLOCK, DELTA_P, JOINT, JOINT_STATES, PLANT_NODE, PLANT_STATE,
-                                  PLANT_STATE_FIELDS, REFERENCE)
-from pam_arm_common.diagnostics import ERROR, OK, WARN, Diagnostics, Report
-from pam_arm_common.ros import (LOOP_QOS, ConfigParameters, matched, node_key, process_threads,
-                                realtime_priority, run, wall_timer)
-from pam_arm_common.sender import SenderSubscription
+from pam_arm_common.diagnostics import ERROR, OK, WARN, Report
+from pam_arm_common.names import (
+    CLOCK,
+    DELTA_P,
+    JOINT,
+    JOINT_STATES,
+    PLANT_NODE,
+    PLANT_STATE,
+    PLANT_STATE_FIELDS,
+    REFERENCE,
+)
+from pam_arm_common.ros.clocks import wall_timer
+from pam_arm_common.ros.diagnostics import Diagnostics
+from pam_arm_common.ros.graph import matched, node_key
+from pam_arm_common.ros.parameters import ConfigParameters
+from pam_arm_common.ros.process import run
+from pam_arm_common.ros.qos import LOOP_QOS
+from pam_arm_common.ros.realtime import process_threads, realtime_priority
+from pam_arm_common.ros.sender import SenderSubscription
 from pam_arm_sim.plant import PLAUSIBLE_DELTA_P, Plant, PlantConfig, StateOutOfRange
 
 __all__ = ["PlantNode", "main"]

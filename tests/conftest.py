@@ -30,7 +30,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from pam_arm import graph
 from pam_arm_common.isolation import claim_domain
 from pam_arm_common.names import CONTROLLER_STATE, DELTA_P, JOINT_STATES, STATE_FIELDS
-from pam_arm_common.ros import LOOP_QOS
+from pam_arm_common.ros.qos import LOOP_QOS
 from pam_arm_common.simtime import stamp_to_ns
 
 __all__ = ["DOMAIN", "Answer", "Probe", "Processes", "RemoteParameters"]

@@ -17,7 +17,7 @@ from rosbags.typesys import Stores, get_typestore
 from pam_arm import graph
 from pam_arm_analysis.loop.simulate import Scenario
 from pam_arm_common.names import PAPER_LAWS, PROFILES
-from pam_arm_common.ros import run
+from pam_arm_common.ros.process import run
 
 SAMPLE = Path(__file__).resolve().parents[2] / "bags" / "sample"
 JAZZY = get_typestore(Stores.ROS2_JAZZY)

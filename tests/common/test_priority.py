@@ -9,8 +9,9 @@ import threading
 
 import pytest
 
-from pam_arm_common import ros
-from pam_arm_common.ros import StartupError, realtime_priority
+from pam_arm_common.ros import realtime
+from pam_arm_common.ros.process import StartupError
+from pam_arm_common.ros.realtime import realtime_priority
 from pam_arm_common.schema import spec
 from pam_arm_control.law import ControllerConfig
 from pam_arm_control.node import ControllerNode
@@ -48,9 +49,9 @@ def syscalls(monkeypatch):
             raise state["fail"]
         calls.append((tid, policy, param.sched_priority))
 
-    monkeypatch.setattr(ros.os, "sched_setscheduler", setscheduler)
-    monkeypatch.setattr(ros.os, "sched_getscheduler", lambda tid: os.SCHED_OTHER)
-    monkeypatch.setattr(ros.os, "sched_getparam", lambda tid: os.sched_param(0))
+    monkeypatch.setattr(realtime.os, "sched_setscheduler", setscheduler)
+    monkeypatch.setattr(realtime.os, "sched_getscheduler", lambda tid: os.SCHED_OTHER)
+    monkeypatch.setattr(realtime.os, "sched_getparam", lambda tid: os.sched_param(0))
     return calls, state
 
 
@@ -135,7 +136,7 @@ def test_process_threads_are_this_process_s_the_middleware_s_included(context):
 
     node = Node("priority_probe", context=context)  # a participant: its threads exist
     try:
-        tids = ros.process_threads()
+        tids = realtime.process_threads()
         names = {open(f"/proc/self/task/{t}/comm").read().strip() for t in tids}
         assert threading.get_native_id() in tids
         assert any(n.startswith(("dds.shm.", "dds.udp.")) for n in names)

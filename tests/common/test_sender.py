@@ -8,8 +8,8 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64
 
-from pam_arm_common.ros import LOOP_QOS
-from pam_arm_common.sender import SenderSubscription
+from pam_arm_common.ros.qos import LOOP_QOS
+from pam_arm_common.ros.sender import SenderSubscription
 
 TOPIC = "/sender_test"
 

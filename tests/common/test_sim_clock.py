@@ -11,7 +11,7 @@ from rosgraph_msgs.msg import Clock
 from rclpy.serialization import serialize_message
 
 from pam_arm_common import wire
-from pam_arm_common.sim_clock import SimClock
+from pam_arm_common.ros.clocks import SimClock
 from pam_arm_reference.node import ReferenceNode
 
 
@@ -61,7 +61,7 @@ def test_the_reference_takes_clock_once(context):
 def test_polled_the_clock_is_taken_when_asked_and_no_executor_serves_it(context, executor,
                                                                         spin_until):
     from pam_arm_control.node import ControllerNode
-    from pam_arm_common.ros import LOOP_QOS
+    from pam_arm_common.ros.qos import LOOP_QOS
 
     node = ControllerNode(context=context)
     plant = Node("clock_source", context=context)

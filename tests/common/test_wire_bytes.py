@@ -14,7 +14,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pam_arm_common import wire
 from pam_arm_common.names import JOINT, STATE_FIELDS
-from pam_arm_common.ros import LOOP_QOS
+from pam_arm_common.ros.qos import LOOP_QOS
 
 
 def _stamped(msg, sec, nanosec):

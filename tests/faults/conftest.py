@@ -19,7 +19,7 @@ from std_msgs.msg import Float64
 
 from pam_arm import graph
 from pam_arm_common.names import DELTA_P, JOINT_STATES
-from pam_arm_common.ros import LOOP_QOS
+from pam_arm_common.ros.qos import LOOP_QOS
 from pam_arm_common.simtime import stamp_to_ns
 
 __all__ = ["ScriptedController"]

@@ -14,7 +14,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pam_arm_common.names import JOINT_STATES, REFERENCE
-from pam_arm_common.ros import LOOP_QOS
+from pam_arm_common.ros.qos import LOOP_QOS
 from pam_arm_common.simtime import ns_to_sec_nanosec
 from pam_arm_control.controller import SlidingModeController
 from pam_arm_control.law import ControllerConfig, make_law

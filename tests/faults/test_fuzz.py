@@ -35,7 +35,7 @@ from pam_arm_common.names import (
     REFERENCE,
     REFERENCE_NODE,
 )
-from pam_arm_common.ros import LOOP_QOS
+from pam_arm_common.ros.qos import LOOP_QOS
 from pam_arm_common.schema import specs
 from pam_arm_sim.plant import Plant
 

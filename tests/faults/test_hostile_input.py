@@ -18,7 +18,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from pam_arm import graph
 from pam_arm_analysis.loop.simulate import Scenario, simulate
 from pam_arm_common.names import JOINT, PLANT_NODE
-from pam_arm_common.ros import LOOP_QOS
+from pam_arm_common.ros.qos import LOOP_QOS
 from pam_arm_control.node import ControllerNode
 from pam_arm_reference.trajectories import ReferenceConfig
 from pam_arm_sim.model import Model, preset

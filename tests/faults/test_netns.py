@@ -110,7 +110,7 @@ PLANT_WITH_PROBE = textwrap.dedent('''
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from pam_arm_sim.node import PlantNode
-    from pam_arm_common.ros import LOOP_QOS
+    from pam_arm_common.ros.qos import LOOP_QOS
 
     out, steps = sys.argv[1], int(sys.argv[2])
     context = rclpy.Context()

@@ -11,7 +11,7 @@ import pytest
 from pam_arm import graph
 from pam_arm.cli import parser
 from pam_arm_common.names import BRIDGE_NODE
-from pam_arm_common.ros import StartupError
+from pam_arm_common.ros.process import StartupError
 from pam_arm_live.bridge import BridgeNode
 
 

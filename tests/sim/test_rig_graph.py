@@ -16,7 +16,8 @@ from pam_arm import graph
 from pam_arm_analysis.loop.simulate import Scenario, simulate
 from pam_arm_bag import BagReader
 from pam_arm_common.names import JOINT_STATES, PLANT_STATE, PLANT_STATE_FIELDS
-from pam_arm_common.ros import LOOP_QOS, run
+from pam_arm_common.ros.process import run
+from pam_arm_common.ros.qos import LOOP_QOS
 from pam_arm_sim.model import TABLE_2
 
 RIG = {"delta_p_limit": 400.0, "pressure_time_constant": 0.02,

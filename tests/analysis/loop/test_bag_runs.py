@@ -14,8 +14,8 @@ from pam_arm_analysis.loop import metrics
 from pam_arm_analysis.loop.runs import read_run
 from pam_arm_analysis.loop.simulate import Scenario, simulate
 from pam_arm_bag import BagReader
-from pam_arm_common.endpoints import message_class
-from pam_arm_common.ros import run
+from pam_arm_common.ros.messages import message_class
+from pam_arm_common.ros.process import run
 
 LOOP_TOPICS = ("/clock", "/joint_states", "/reference", "/delta_p", "/controller_state")
 

@@ -1,4 +1,8 @@
-"""A node's sim time set from the ``/clock`` messages the node takes anyway.
+"""A node's clocks: a timer on wall time whatever the node's clock, and the node's sim time
+set from the ``/clock`` messages the node takes anyway.
+
+:func:`wall_timer` runs on the steady clock: watchdogs and pacing must go on while sim time
+stands still.
 
 With ``use_sim_time`` rclpy's ``TimeSource`` subscribes ``/clock`` itself and turns every
 message into Python objects before it sets the node's clocks. A node that subscribes
@@ -15,6 +19,9 @@ message from it when the node asks.
 
 from __future__ import annotations
 
+from typing import Any, Callable
+
+from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -24,10 +31,16 @@ from rosgraph_msgs.msg import Clock
 
 from pam_arm_common import wire
 from pam_arm_common.names import CLOCK
-from pam_arm_common.ros import unserved_subscription
+from pam_arm_common.ros.internals import unserved_subscription
 from pam_arm_common.simtime import stamp_to_ns
 
-__all__ = ["SimClock"]
+__all__ = ["SimClock", "wall_timer"]
+
+
+def wall_timer(node: Node, period: float, callback: Callable[[], Any]):
+    """A timer on the steady clock: watchdogs and pacing must run on wall time even when the
+    node's clock is sim time (which stands still while a lockstep run waits)."""
+    return node.create_timer(period, callback, clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
 
 class SimClock:

@@ -1,15 +1,15 @@
-"""Endpoints for topics known only at run time, by name and type: message classes by type
-name, QoS between rclpy and :class:`pam_arm_common.qos.Qos`, and rosbag2's rules for adapting
-a profile to a topic's publishers (or to the publishers a bag recorded).
+"""QoS as rclpy's ``QoSProfile``: the loop topics' profile, conversions to and from
+:class:`pam_arm_common.qos.Qos` (the form rosbag2 stores), and rosbag2's rules for adapting a
+profile to a topic's publishers (or to the publishers a bag recorded).
 
-The recorder and the replay (:mod:`pam_arm_bag`) use these, and so will a live bridge: none of
-it is about bags, so the bag files and the YAML stay free of ROS.
+The recorder and the replay (:mod:`pam_arm_bag`) and the live bridge make endpoints for topics
+known only at run time with these; none of it is about bags, so the bag files and the YAML stay
+free of ROS.
 """
 
 from __future__ import annotations
 
-import importlib
-from typing import Any, Sequence
+from typing import Sequence
 
 from rclpy.duration import Duration
 from rclpy.qos import (
@@ -22,8 +22,16 @@ from rclpy.qos import (
 
 from pam_arm_common.qos import INFINITE, Qos
 
-__all__ = ["qos_from_profile", "profile_from_qos", "adapt_request_to_offers",
-           "adapt_offer_to_recorded_offers", "message_class", "DEFAULT_DEPTH"]
+__all__ = ["LOOP_QOS", "qos_from_profile", "profile_from_qos", "adapt_request_to_offers",
+           "adapt_offer_to_recorded_offers", "DEFAULT_DEPTH"]
+
+#: The 1 kHz loop topics (joint_states, reference, delta_p, controller_state, /clock):
+#: reliable, so lockstep never loses a step, and deep enough (1 s at 1 kHz) that a recorder
+#: or a plot lagging for a moment loses nothing either: a reliable writer keeps only its
+#: last ``depth`` samples for a reader that has not acknowledged them (0.1 s was seen to lose
+#: states on a loaded 2-core machine).
+LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 #: rmw_qos_profile_default's depth, which rosbag2 uses for the history it chooses.
 DEFAULT_DEPTH = 10
@@ -116,20 +124,3 @@ def adapt_offer_to_recorded_offers(offers: Sequence[Qos]) -> QoSProfile:
         return profile
     return QoSProfile(depth=DEFAULT_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-
-
-def message_class(type_name: str) -> Any:
-    """The generated Python class of ``pkg/msg/Type`` (also ``pkg/Type``); LookupError when
-    the interface package is not installed."""
-    parts = type_name.split("/")
-    if len(parts) == 2:
-        parts = [parts[0], "msg", parts[1]]
-    if len(parts) != 3:
-        raise LookupError(f"{type_name!r} is not a ROS type name (pkg/msg/Type)")
-    package, kind, name = parts
-    try:
-        module = importlib.import_module(f"{package}.{kind}")
-        return getattr(module, name)
-    except (ImportError, AttributeError):
-        raise LookupError(f"type {type_name} is not installed (no Python module "
-                          f"{package}.{kind}.{name})") from None

@@ -7,7 +7,7 @@ message by message. rcl has it: ``rcl_take_serialized_message`` fills an
 publisher (``endpoint_gid`` of ``Node.get_publishers_info_by_topic``). :class:`SenderSubscription`
 calls it through ctypes, in the very ``librcl`` and ``librcutils`` rclpy has loaded, on a
 subscription made as rclpy makes one but that no executor serves (as the polled ``/clock``
-of :mod:`pam_arm_common.sim_clock`): the owner polls :meth:`SenderSubscription.take`.
+of :mod:`pam_arm_common.ros.clocks`): the owner polls :meth:`SenderSubscription.take`.
 
 The C layouts, from the Jazzy headers (64-bit):
 
@@ -34,7 +34,7 @@ import os
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from pam_arm_common.ros import unserved_subscription
+from pam_arm_common.ros.internals import unserved_subscription
 
 __all__ = ["SenderSubscription"]
 
@@ -72,7 +72,7 @@ class _ErrorString(ctypes.Structure):
 
 for _struct, _size in ((_Allocator, 40), (_Bytes, 64), (_Gid, 24), (_MessageInfo, 64)):
     if ctypes.sizeof(_struct) != _size:
-        raise ImportError(f"pam_arm_common.sender: {_struct.__name__} is "
+        raise ImportError(f"pam_arm_common.ros.sender: {_struct.__name__} is "
                           f"{ctypes.sizeof(_struct)} bytes, the Jazzy header says {_size}")
 
 
@@ -84,7 +84,7 @@ def _loaded(name: str) -> ctypes.CDLL:
             path = line.split()[-1]
             if os.path.basename(path) == name:
                 return ctypes.CDLL(path)
-    raise ImportError(f"pam_arm_common.sender: {name} is not loaded (rclpy loads it)")
+    raise ImportError(f"pam_arm_common.ros.sender: {name} is not loaded (rclpy loads it)")
 
 
 def _bind(lib: ctypes.CDLL, name: str, restype, *argtypes):
