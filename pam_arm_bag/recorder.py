@@ -39,6 +39,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
+from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from pam_arm_bag.errors import BagError
 from pam_arm_bag.peer_parameters import PeerParameters
@@ -54,6 +55,7 @@ from pam_arm_common.names import (
     REFERENCE,
 )
 from pam_arm_common.ros.diagnostics import Diagnostics
+from pam_arm_common.ros.internals import deliver_message_info
 from pam_arm_common.ros.messages import message_class
 from pam_arm_common.ros.parameters import use_sim_time_by_default
 from pam_arm_common.ros.process import StartupError, run
@@ -79,10 +81,6 @@ GRAPH_TOPICS = {
 ALWAYS = (CLOCK, PARAMETER_EVENTS)
 
 _POLL_PERIOD = 0.1  # [s] rosbag2's topic_polling_interval
-
-
-def _hidden(topic: str) -> bool:
-    return any(part.startswith("_") for part in topic.split("/") if part)
 
 
 class _Tap:
@@ -181,7 +179,7 @@ class RecorderNode(Node):
     def _wanted(self, topic: str) -> bool:
         if self._requested:
             return topic in self._requested
-        return not _hidden(topic)
+        return not topic_or_service_is_hidden(topic)
 
     def _subscribe(self, topic: str, type_name: str, eager: bool = False) -> None:
         try:
@@ -197,7 +195,7 @@ class RecorderNode(Node):
         self.writer.add_topic(topic, type_name, offers)
         tap = self._taps.get(topic) or _Tap(self, topic)
         sub = self.create_subscription(cls, topic, tap, qos, raw=True)
-        sub._callback_type = Subscription.CallbackType.WithMessageInfo  # see _Tap
+        deliver_message_info(sub)  # see _Tap
         self._subs[topic] = sub
         self._taps[topic] = tap
         self._types[topic] = type_name
@@ -289,7 +287,7 @@ class RecorderNode(Node):
 
     # parameters
     def _snapshot_self(self, reason: str) -> None:
-        values = {name: p.value for name, p in self._parameters.items()}
+        values = {name: p.value for name, p in self.get_parameters_by_prefix("").items()}
         self.writer.add_parameters(self._me, values, self._now(), reason)
 
     def _on_parameter_event(self, data: bytes, log_time: int) -> None:

@@ -17,6 +17,13 @@ import traceback
 from lifecycle_msgs.srv import ChangeState
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
+from pam_arm_common.ros.internals import (
+    destroy_state_machine,
+    intercept_change_state,
+    lifecycle_state,
+    lifecycle_transitions,
+)
+
 __all__ = ["ManagedNode", "PRIMARY_GOALS", "SUCCESS"]
 
 SUCCESS, ERROR = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.ERROR
@@ -36,14 +43,11 @@ class ManagedNode(LifecycleNode):
         self.active = False  #: in the active state: the node does its work
         # rclpy 7.1.6 raises out of the executor for a transition id the current state does
         # not have (any client could end the process so): every request is checked first.
-        service = self._service_change_state
-        self._change_state, service.callback = service.callback, self._on_change_state
+        self._change_state = intercept_change_state(self, self._on_change_state)
 
     def destroy_node(self) -> None:
         super().destroy_node()
-        # rclpy 7.1.6 leaves the state machine, which holds the node: collected later, that
-        # node would unregister the /rosout publisher of the next node of its name.
-        self._state_machine.destroy_when_not_in_use()
+        destroy_state_machine(self)
 
     # -- what a subclass fills in -----------------------------------------------------
 
@@ -65,11 +69,11 @@ class ManagedNode(LifecycleNode):
     def lifecycle_state(self) -> str:
         """The current state's label: ``unconfigured``, ``inactive``, ``active``,
         ``finalized`` (or a transition state while a hook runs)."""
-        return self._state_machine.current_state[1]
+        return lifecycle_state(self)
 
     def transitions(self) -> dict[str, int]:
         """The transitions valid from the current state: label → id."""
-        return {t[1]: t[0] for t in self._state_machine.available_transitions}
+        return {label: id_ for id_, label in lifecycle_transitions(self)}
 
     def start(self, autostart: bool) -> None:
         """The first state: active (configured and activated) with ``autostart``, else

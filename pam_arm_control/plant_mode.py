@@ -19,7 +19,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from pam_arm_common.names import MODES, REALTIME
 from pam_arm_common.ros.clocks import wall_timer
 from pam_arm_common.ros.graph import matched, reaches_all
-from pam_arm_common.ros.parameters import destroy_parameter_client
+from pam_arm_common.ros.internals import destroy_parameter_client
 
 __all__ = ["PlantMode"]
 

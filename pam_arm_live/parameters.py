@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
-from pam_arm_common.ros.parameters import destroy_parameter_client
+from pam_arm_common.ros.internals import destroy_parameter_client
 
 __all__ = ["ParameterMirror", "split_name"]
 

@@ -26,12 +26,15 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 from pam_arm_common import wire
 from pam_arm_common.names import CLOCK
-from pam_arm_common.ros.internals import unserved_subscription
+from pam_arm_common.ros.internals import (
+    UnservedSubscription,
+    set_ros_time,
+    take_over_time_source,
+)
 from pam_arm_common.simtime import stamp_to_ns
 
 __all__ = ["SimClock", "wall_timer"]
@@ -50,43 +53,33 @@ class SimClock:
     """
 
     def __init__(self, node: Node, polled: bool = False) -> None:
-        # rclpy 7.1.6's TimeSource: its subscription goes, and it never makes another one when
-        # use_sim_time is switched on again (it still switches the clocks between the times).
-        source = self._source = node._time_source
-        source._subscribe_to_clock_topic = lambda: None
-        if source._clock_sub is not None:
-            node.destroy_subscription(source._clock_sub)
-            source._clock_sub = None
+        self._source = take_over_time_source(node)
         self._wire = wire.clock()
         self._node, self._polled = node, None
         if polled:
             # Depth 1: what waits is the newest tick; best effort takes any publisher.
             qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-            self._polled = unserved_subscription(node, Clock, CLOCK, qos)
+            self._polled = UnservedSubscription(node, Clock, CLOCK, qos)
 
     def on_clock(self, data: bytes) -> int:
         """Take one serialized ``rosgraph_msgs/Clock``: set the clocks; returns its time [ns]."""
         stamp = self._wire.read(data)
         t_ns = (stamp[0] * 1_000_000_000 + stamp[1] if stamp is not None
                 else stamp_to_ns(deserialize_message(data, Clock).clock))
-        source = self._source
-        time = source._last_time_set = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
-        for clock in source._associated_clocks:
-            clock.set_ros_time_override(time)
+        set_ros_time(self._source, t_ns)
         return t_ns
 
     def now(self) -> int:
         """The node's clock [ns] (sim or wall time, as ``use_sim_time`` says); polled, the
         newest ``/clock`` waiting is taken first, so that it runs the clocks' jump callbacks."""
         if self._polled is not None:
-            with self._polled:
-                taken = self._polled.take_message(Clock, True)
+            taken = self._polled.take()
             if taken is not None:
-                self.on_clock(taken[0])
+                self.on_clock(taken)
         return self._node.get_clock().now().nanoseconds
 
     def destroy(self) -> None:
         """The polled subscription goes (the node does not know it to destroy it)."""
         if self._polled is not None:
-            self._polled.destroy_when_not_in_use()
+            self._polled.destroy()
             self._polled = None

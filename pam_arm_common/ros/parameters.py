@@ -1,7 +1,6 @@
 """A node's parameters declared from a config dataclass of :mod:`pam_arm_common.schema`: the
 schema → ROS parameters bridge (descriptors, start values, validation and application of
-changes at run time), and what nodes need besides (``use_sim_time`` on by default, the
-service clients of a parameter client destroyed)."""
+changes at run time), and ``use_sim_time`` on by default."""
 
 from __future__ import annotations
 
@@ -16,31 +15,20 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from pam_arm_common.ros.internals import destroy_state_machine, parameter_overrides
 from pam_arm_common.ros.process import StartupError
 from pam_arm_common.schema import Spec, from_parameters, specs
 
-__all__ = ["ConfigParameters", "use_sim_time_by_default", "destroy_parameter_client"]
-
-
-def destroy_parameter_client(node: Node, client) -> None:
-    """Destroy an ``AsyncParameterClient``'s service clients: rclpy 7.1.6's has no destroy(),
-    and its six clients are the node's, so each client made for a node that came and went
-    would stay behind."""
-    for name in ("_get_parameter_client", "_list_parameter_client", "_set_parameter_client",
-                 "_get_parameter_types_client", "_describe_parameters_client",
-                 "_set_parameters_atomically_client"):
-        service = getattr(client, name, None)
-        if service is not None:
-            node.destroy_client(service)
+__all__ = ["ConfigParameters", "use_sim_time_by_default"]
 
 
 def use_sim_time_by_default(node: Node) -> None:
     """Make ``use_sim_time`` default to true (the plant owns the clock), unless the user set it.
 
     rclpy has no public way to tell a default from a value given with ``-p``, YAML or
-    ``parameter_overrides``; the overrides dict it keeps has been there since Foxy.
+    ``parameter_overrides``: :func:`~pam_arm_common.ros.internals.parameter_overrides`.
     """
-    if "use_sim_time" not in getattr(node, "_parameter_overrides", {}):
+    if "use_sim_time" not in parameter_overrides(node):
         node.set_parameters([Parameter("use_sim_time", value=True)])
 
 
@@ -114,11 +102,9 @@ class ConfigParameters:
             # collected, unregisters it for the next node so named (its logs then reach no
             # /rosout). The base class's destroy: the subclass's fields are not made yet.
             Node.destroy_node(node)
-            machine = getattr(node, "_state_machine", None)  # a lifecycle node's holds it too
-            if machine is not None:
-                machine.destroy_when_not_in_use()
+            destroy_state_machine(node)  # a lifecycle node's holds it too
             raise
-        unknown = sorted(n for n in getattr(node, "_parameter_overrides", {})
+        unknown = sorted(n for n in parameter_overrides(node)
                          if not node.has_parameter(n) and not n.startswith("qos_overrides."))
         if unknown:
             # rclpy drops values for undeclared names silently: a misspelt gain would run
@@ -131,7 +117,7 @@ class ConfigParameters:
 
     def _declare(self):
         node = self._node
-        overrides = getattr(node, "_parameter_overrides", {})  # see use_sim_time_by_default
+        overrides = parameter_overrides(node)  # changed in place: what declare_parameter finds
         for name, value in overrides.items():
             overrides[name] = _as_declared(value, self._specs.get(name))
         for spec in self._specs.values():

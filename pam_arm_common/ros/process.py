@@ -13,11 +13,11 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rcl
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from pam_arm_common.ros.internals import RCLError
 from pam_arm_common.ros.realtime import settle_garbage_collector
 
 __all__ = ["StartupError", "run"]
@@ -64,7 +64,7 @@ def run(build: Callable[[rclpy.Context], list[Node]], args: list[str] | None = N
     context = rclpy.Context()
     try:
         rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    except _rcl.RCLError as exc:  # e.g. a --params-file that is missing or not YAML
+    except RCLError as exc:  # e.g. a --params-file that is missing or not YAML
         text = str(exc).split(", at /")[0].removeprefix("failed to initialize rcl: ")
         print(f"error: {text}", file=sys.stderr)
         return 2

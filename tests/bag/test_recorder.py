@@ -149,6 +149,17 @@ def test_given_topics_only_and_wall_time(context, executor, spin_until, tmp_path
         assert all(m.log_time > 10**18 and m.log_time >= m.publish_time for m in msgs)
 
 
+def test_hidden_topics_are_left_out_as_ros2_bag_record_a_does(context, tmp_path):
+    rec = RecorderNode(context=context, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "all"))])
+    try:
+        assert [t for t in ("/extra", "/arm2/joint_states", "/_hidden", "/arm2/_private/x",
+                            "/arm2/x_y") if rec._wanted(t)] == ["/extra", "/arm2/joint_states",
+                                                                 "/arm2/x_y"]
+    finally:
+        rec.destroy_node()
+
+
 def test_refuses_to_write_over_an_existing_bag(context, tmp_path):
     out = tmp_path / "old"
     out.mkdir()
