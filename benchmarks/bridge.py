@@ -165,7 +165,7 @@ def run(seconds: float, bridge: bool, client: bool) -> dict:
         while not plant.finished.done():
             ex.spin_until_future_complete(plant.finished, timeout_sec=1.0)
         wall = time.monotonic() - t0
-        out = {"late": plant.late / max(plant.plant.k, 1), "skipped": plant.skipped,
+        out = {"late": plant.pacer.late / max(plant.plant.k, 1), "skipped": plant.pacer.skipped,
                "graph_cpu": (_cpu(os.getpid()) - own0) / wall,
                "bridge_cpu": (_cpu(side[0].pid) - cpu0) / wall if side else float("nan")}
         if watcher is not None:

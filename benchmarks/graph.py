@@ -219,7 +219,7 @@ class TimedPlant(PlantNode):
         super()._publish_state()
         self.sent[self.plant.k] = now
         if not self._lockstep:
-            self.lateness.append(now - (self._t0 + self.plant.k * self.plant.dt_ns))
+            self.lateness.append(now - (self.pacer.t0_ns + self.plant.k * self.plant.dt_ns))
 
     def _on_answer(self, msg):
         # controller_state is published right after delta_p: its arrival is the answer's.
@@ -250,7 +250,7 @@ def realtime(seconds: float) -> dict:
     lat = np.array(plant.latency) / 1e6
     late = np.array(plant.lateness) / 1e6
     out = {"rate": plant.plant.k / wall, "late": float(np.mean(late > 1.0)) if len(late) else float("nan"),
-           "skipped": plant.skipped, "answered": len(lat),
+           "skipped": plant.pacer.skipped, "answered": len(lat),
            "p50": np.percentile(lat, 50), "p99": np.percentile(lat, 99), "max": lat.max()}
     for n in [plant, *others]:
         n.destroy_node()

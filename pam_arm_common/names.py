@@ -12,7 +12,8 @@ __all__ = [
     "PLANT_NODE", "REFERENCE_NODE", "CONTROLLER_NODE", "RECORDER_NODE", "BRIDGE_NODE",
     "LOOP_NODES", "JOINT_STATES", "REFERENCE", "DELTA_P", "CONTROLLER_STATE", "PLANT_STATE",
     "CLOCK", "ARM_MARKERS", "FRAME", "JOINT", "LAWS", "PAPER_LAWS", "VELOCITY_SOURCES", "MODES",
-    "REALTIME", "LOCKSTEP", "PROFILES", "STATE_FIELDS", "PLANT_STATE_FIELDS", "run_name",
+    "REALTIME", "LOCKSTEP", "PROFILES", "STATE_FIELDS", "PLANT_STATE_FIELDS", "UNKNOWN_NODE",
+    "run_name",
 ]
 
 # Default node names (a node started with ``-r __node:=...`` takes another).
@@ -34,6 +35,10 @@ CLOCK = "/clock"
 #: The bridge's drawing of the arm (visualization_msgs/MarkerArray), in frame FRAME.
 ARM_MARKERS = "arm_markers"
 FRAME = "base"
+
+#: The node name rmw gives an endpoint whose node it does not know yet (discovery in
+#: progress): not a node of the graph, and never one to ask or to refuse.
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 
 #: The arm's one joint, in JointState.name and JointTrajectory.joint_names.
 JOINT = "elbow"

@@ -16,7 +16,7 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 
-from pam_arm_common.names import MODES, REALTIME
+from pam_arm_common.names import MODES, REALTIME, UNKNOWN_NODE
 from pam_arm_common.ros.clocks import wall_timer
 from pam_arm_common.ros.graph import matched, reaches_all
 from pam_arm_common.ros.internals import destroy_parameter_client
@@ -24,8 +24,6 @@ from pam_arm_common.ros.internals import destroy_parameter_client
 __all__ = ["PlantMode"]
 
 _PLANT_WAIT = 1.0  # [s] wall time the first lockstep answer waits for the plant's subscription
-#: The node name rmw gives an endpoint whose node is not known yet (discovery in progress).
-_UNKNOWN = "_NODE_NAME_UNKNOWN_"
 
 
 class PlantMode:
@@ -82,7 +80,7 @@ class PlantMode:
             destroy_parameter_client(node, self._spent.pop())
         for sender in node.get_publishers_info_by_topic(self._topic):
             gid = bytes(sender.endpoint_gid)
-            if sender.node_name == _UNKNOWN:
+            if sender.node_name == UNKNOWN_NODE:
                 # Discovery can show an endpoint before its node's name: asked now, a client of
                 # that name would never be answered, and a realtime plant would be answered
                 # as in lockstep (each state waiting for its own reference) for the whole run.

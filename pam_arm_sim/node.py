@@ -11,12 +11,13 @@ subscribes ``delta_p``. Two modes (parameter ``mode``):
   waits longer than ``command_timeout`` (wall time) it says for which peer and publishes the
   pending state again, so a restarted controller or reference picks the run up where it
   stopped. Each ΔP is a step, so only the controller's count: a ΔP is taken with the gid of
-  its publisher, and one from a node that takes no states is refused (see
-  :meth:`PlantNode._take_commands`).
+  its publisher, and one from a node that takes no states is refused
+  (:mod:`pam_arm_sim.sender_gate`).
 
 Both start once a controller (a ``delta_p`` publisher and a ``joint_states`` subscriber), a
 reference (a ``reference`` publisher) and the nodes named in ``wait_for`` (e.g. a recorder)
-are on the graph, and every subscriber it shows is matched.
+are on the graph, and every subscriber it shows is matched. The rules are pure modules wired
+here: the sender gate, :mod:`~pam_arm_sim.pacer`, :mod:`~pam_arm_sim.loop_statistics`.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from pam_arm_common import wire
-from pam_arm_common.diagnostics import ERROR, OK, WARN, Report
+from pam_arm_common.diagnostics import Report
 from pam_arm_common.names import (
     CLOCK,
     DELTA_P,
@@ -51,18 +52,14 @@ from pam_arm_common.ros.process import run
 from pam_arm_common.ros.qos import LOOP_QOS
 from pam_arm_common.ros.realtime import process_threads, realtime_priority
 from pam_arm_common.ros.sender import SenderSubscription
+from pam_arm_sim.loop_statistics import LoopStatistics, LoopStatus
+from pam_arm_sim.pacer import Pacer
 from pam_arm_sim.plant import PLAUSIBLE_DELTA_P, Plant, PlantConfig, StateOutOfRange
+from pam_arm_sim.sender_gate import Decision, SenderGate, Verdict, graph_senders
 
 __all__ = ["PlantNode", "main"]
 
-_CATCH_UP = 100  # steps; a realtime tick later than this skips ahead instead of bursting
 _STALL = 1.0  # s of wall time; a lockstep wait this long is a lost peer, not a slow one
-_LATE_NS = 1_000_000  # a realtime state published this long after its wall deadline is late
-#: s of wall time a lockstep ΔP waits for the graph to show its sender: discovery can lag a
-#: message by a few ms, and the controller's first answer after a restart must not be lost.
-_UNKNOWN_HOLD = 5.0
-_REFRESH = 0.05  # s; while a ΔP waits for its sender, the graph is asked again at most this often
-_NODE_UNKNOWN = "_NODE_NAME_UNKNOWN_"  # rmw's name for the node of an endpoint it knows alone
 
 
 class PlantNode(Node):
@@ -78,12 +75,9 @@ class PlantNode(Node):
         self.exit_code = 0  #: 1 once the state has left the physical range
         self.started = False
         self._ready_checks = 0
-        self.skipped = 0  #: realtime steps skipped after a very late tick
-        self.late = 0  #: realtime states published > 1 ms after their deadline t0 + k·dt
-        #: The longest wall time between two state publications [ns], and the sim time [s] of
-        #: the state that ended it: a stall of the plant shows here, one of a subscriber not.
-        self.longest_gap_ns, self.longest_gap_at = 0, 0.0
-        self._last_publish = 0
+        self.stats = LoopStatistics()  #: gaps, saturated steps, and the loop's reports
+        self.stats.begin(time.monotonic())
+        self.pacer = Pacer(self.plant.dt_ns)  #: realtime: the deadlines, late and skipped steps
         self.safe = False  #: in the safe state (no ΔP for ``command_timeout``)
         self._last_command_k = 0  # step at which the last good ΔP arrived
         self._latest = 0.0  # realtime: the ΔP held until the next one arrives
@@ -99,32 +93,21 @@ class PlantNode(Node):
         self._command_sub = self.create_subscription(Float64, DELTA_P, self._on_delta_p, LOOP_QOS,
                                                      raw=True)
         # Lockstep: the ΔP are taken from this one, with their senders; the executor's above
-        # only rings the bell. Made after it: a message from another process was then always
-        # there when the bell rang (made before, 1.7 % of the bells came first and the step
-        # waited for the watch timer).
+        # only wakes the plant up. Made after it: a message from another process was then
+        # always there at the wake-up (made before, 1.7 % of the wake-ups came first and the
+        # step waited for the watch timer).
         self._senders = (SenderSubscription(self, Float64, DELTA_P, LOOP_QOS) if self._lockstep
                          else None)
-        # gid → node of the controllers found. Only these are kept: a node seen taking no states
-        # may be a controller whose subscription is not on the graph yet.
-        self._controllers: dict[bytes, str] = {}
-        self._held: list[tuple[float, bytes, bytes]] = []  # (since, ΔP, gid): sender not shown yet
-        self._refreshed = 0.0  # monotonic s of the last look at the graph for senders
-        self.intruders: dict[str, int] = {}  #: lockstep: node → its delta_p messages refused
-        #: Lockstep: bells rung, ΔP taken, and bells whose ΔP had not reached the polled
-        #: subscription yet (the watch timer takes it then).
-        self.rung, self.taken, self.missed = 0, 0, 0
+        #: Lockstep: whose ΔP make a step, and the counts of those refused.
+        self.gate = SenderGate(self._state_pub.topic_name)
         self._waiting_since = time.monotonic()
-        self._t0 = 0  # monotonic ns of step 0 (realtime)
         self._watch = wall_timer(self, min(cfg.command_timeout, 0.05), self._on_watch)
-        self._pacer: threading.Thread | None = None  # realtime: steps at the wall deadlines
+        self._pacing: threading.Thread | None = None  # realtime: steps at the wall deadlines
         self._lower = None  # puts the threads the pacer raised back (not all are the plant's)
         self._stop_pacing = threading.Event()
         # Held by the pacer over a step and by a parameter change over its application.
         self._stepping = threading.Lock()
-        self._progress = (time.monotonic(), 0)  # wall time and step of the last progress line
         wall_timer(self, 2.0, self._on_progress)
-        self._reported = (time.monotonic(), 0, 0, 0, 0)  # wall time, k, late, skipped, saturated
-        self.saturated_steps = 0  #: steps whose command the limit clipped
         Diagnostics(self, "loop", self.report)
         self.get_logger().info(
             f"{cfg.mode}, dt = {cfg.dt:g} s, model {cfg.model} with {cfg.uncertainty:+.1%} on "
@@ -174,11 +157,7 @@ class PlantNode(Node):
 
     def _publish_state(self) -> None:
         plant = self.plant
-        now = time.monotonic_ns()
-        if now - self._last_publish > self.longest_gap_ns and self._last_publish:
-            self.longest_gap_ns = now - self._last_publish
-            self.longest_gap_at = plant.t
-        self._last_publish = now
+        self.stats.published(time.monotonic_ns(), plant.t)
         sec, nanosec = divmod(plant.t_ns, 1_000_000_000)
         self._clock_pub.publish(self._clock_wire.write(sec, nanosec))
         # The truth first: it is out before the controller can answer the measured state.
@@ -198,23 +177,24 @@ class PlantNode(Node):
             self._waiting_since = time.monotonic()
             self._publish_state()
         else:
-            self._t0 = time.monotonic_ns()
+            self.pacer.start(time.monotonic_ns())
             self._publish_state()
             # Not an executor timer: it wakes a period after its last call, so it drifts and
             # then bursts to catch up; a thread sleeping to each deadline publishes on time.
-            self._pacer = threading.Thread(target=self._pace, name="pam_arm_sim realtime",
-                                           daemon=True)
-            self._pacer.start()
+            self._pacing = threading.Thread(target=self._pace, name="pam_arm_sim realtime",
+                                            daemon=True)
+            self._pacing.start()
+
+    def _status(self) -> LoopStatus:
+        return LoopStatus(self.params.config.mode, self.plant.k, self.plant.t, self.pacer.late,
+                          self.pacer.skipped, self.safe, self.plant.rejected,
+                          tuple(self.gate.refused), self.gate.early_wakeups, self.started,
+                          self.finished.done(), bool(self.exit_code))
 
     def _done(self) -> bool:
         steps = self._steps
         if steps and self.plant.k >= steps and not self.finished.done():
-            late = (f"; {self.late} states published > 1 ms late, {self.skipped} steps skipped"
-                    if not self._lockstep else "")
-            late += (f"; longest gap between two states {self.longest_gap_ns / 1e6:.1f} ms "
-                     f"(before t = {self.longest_gap_at:g} s)")
-            self.get_logger().info(f"done: {self.plant.t:g} s of sim time in {self.plant.k} steps"
-                                   + late)
+            self.get_logger().info(self.stats.done(self._status()))
             self.finished.set_result(self.plant.k)
         return self.finished.done()
 
@@ -222,55 +202,32 @@ class PlantNode(Node):
         if self._senders is None:
             self._on_command(data)
             return
-        self.rung += 1
-        self._take_commands()
-        if self.taken < self.rung:
-            self.missed += 1
+        self._take_commands(wakeup=True)
 
-    def _take_commands(self) -> None:
-        """Lockstep: every ΔP waiting, by its sender. A node that takes the states (a
-        controller) answers them; any other node's ΔP is refused and counted, or it would add a
-        step. Whether a sender is not the controller is asked of the graph when its ΔP is there
-        (at most every ``_REFRESH``; the ΔP waits till then), never taken from an older look. A
-        ΔP whose sender the graph does not show yet waits for it for up to ``_UNKNOWN_HOLD``,
-        and is looked at again on the next bell and on the watch timer."""
-        now = time.monotonic()
-        held, self._held = self._held, []
-        waiting = {gid for _, _, gid in held}
-        while (taken := self._senders.take()) is not None:
-            held.append((now, *taken))
-            self.taken += 1
-        if not held:
-            return
-        undecided = {gid for _, _, gid in held} - self._controllers.keys()
-        looked: dict[bytes, tuple[str, bool]] = {}
-        if undecided and (undecided - waiting or now - self._refreshed >= _REFRESH):
-            looked = self._delta_p_senders()
-            self._refreshed = now
-            self._controllers.update({g: node for g, (node, c) in looked.items() if c})
-        for since, data, gid in held:
-            if gid in self._controllers:
-                self._on_command(data)
-            elif gid in looked:
-                self._refuse_sender(looked[gid][0], f"it takes no {self._state_pub.topic_name}: "
-                                    "not the controller")
-            elif now - since < _UNKNOWN_HOLD:
-                self._held.append((since, data, gid))
-            else:
-                self._refuse_sender("a publisher the graph never showed",
-                                    f"not on the graph for {_UNKNOWN_HOLD:g} s")
-                self.get_logger().error(
-                    "lockstep: a delta_p was refused whose publisher the graph has not shown "
-                    f"for {_UNKNOWN_HOLD:g} s; if it was the controller's, the run now waits for "
-                    "an answer that will not come: restart the controller",
-                    throttle_duration_sec=5.0)
+    def _take_commands(self, wakeup: bool = False) -> None:
+        """Lockstep: every ΔP waiting, decided by its sender (:class:`SenderGate`): the
+        controller's make a step, any other node's are refused and counted, those whose sender
+        the graph does not show yet wait. ``wakeup``: the executor's subscription woke us."""
+        arrivals = iter(self._senders.take, None)
+        for decision in self.gate.decide(time.monotonic(), arrivals, self._delta_p_senders,
+                                         wakeup):
+            if decision.verdict is Verdict.ACCEPT:
+                self._on_command(decision.data)
+            elif decision.verdict is Verdict.REFUSE:
+                self._refuse_sender(decision)
 
-    def _refuse_sender(self, who: str, why: str) -> None:
+    def _refuse_sender(self, refused: Decision) -> None:
         self.plant.rejected += 1
-        n = self.intruders[who] = self.intruders.get(who, 0) + 1
         self.get_logger().warn(
-            f"lockstep: delta_p from {who} refused ({why}); each delta_p is a step, only the "
-            f"controller's count; {n} refused from it so far", throttle_duration_sec=1.0)
+            f"lockstep: delta_p from {refused.sender} refused ({refused.reason}); each delta_p "
+            f"is a step, only the controller's count; {refused.refused_so_far} refused from it "
+            "so far", throttle_duration_sec=1.0)
+        if refused.never_shown:
+            self.get_logger().error(
+                "lockstep: a delta_p was refused whose publisher the graph has not shown "
+                f"for {self.gate.hold:g} s; if it was the controller's, the run now waits for "
+                "an answer that will not come: restart the controller",
+                throttle_duration_sec=5.0)
 
     def _on_command(self, data: bytes) -> None:
         fast = self._command_wire.read(data)
@@ -302,47 +259,14 @@ class PlantNode(Node):
 
     def report(self) -> Report:
         """The loop's health over the last report period, for ``/diagnostics``."""
-        now, k = time.monotonic(), self.plant.k
-        then, k0, late0, skipped0, saturated0 = self._reported
-        self._reported = (now, k, self.late, self.skipped, self.saturated_steps)
-        steps = k - k0
-        late, skipped = self.late - late0, self.skipped - skipped0
-        r = Report(values={"mode": self.params.config.mode, "sim time [s]": f"{self.plant.t:.3f}",
-                           "steps/s": f"{steps / max(now - then, 1e-9):.0f}",
-                           "late > 1 ms": late, "skipped": skipped, "safe state": self.safe,
-                           "saturated steps": self.saturated_steps - saturated0,
-                           "refused delta_p": self.plant.rejected,
-                           "refused delta_p senders": len(self.intruders),
-                           "bells before their delta_p": self.missed,
-                           "longest gap [ms]": f"{self.longest_gap_ns / 1e6:.1f}"})
-        if self.exit_code:
-            r.worse(ERROR, "stopped: the state left the physical range")
-        elif self.finished.done():
-            r.message = "done"
-        elif self.safe:
-            r.worse(ERROR, "safe state: no delta_p for command_timeout")
-        elif not self.started:
-            r.worse(WARN, "waiting for " + (", ".join(self._peers()) or "the graph to match"))
-        elif self._lockstep and steps == 0:
-            r.worse(WARN, f"lockstep: waiting for the delta_p answering t = {self.plant.t:g} s")
-        elif steps == 0:
-            r.worse(ERROR, "realtime: no step made in the last period")
-        elif skipped:
-            r.worse(WARN, f"{skipped} steps skipped")
-        elif steps and late > 0.01 * steps:
-            r.worse(WARN, f"{100 * late / steps:.1f} % of states late > 1 ms")
-        if self.intruders:
-            r.worse(WARN, f"delta_p refused from {', '.join(sorted(self.intruders))}")
-        if self.saturated_steps > saturated0 and r.level == OK:
-            r.message = "saturated"
-        return r
+        return self.stats.report(time.monotonic(), self._status(), self._peers)
 
     def _step(self, delta_p: float) -> bool:
         """One step of the plant; False when the state left the physical range, which ends the
         run with an error (a model integrated past it would only produce overflow)."""
         try:
             self.plant.step(delta_p)
-            self.saturated_steps += self.plant.saturated
+            self.stats.saturated_steps += self.plant.saturated
         except StateOutOfRange as exc:
             self.get_logger().error(f"{exc}: stopping the run")
             self.exit_code = 1
@@ -354,9 +278,8 @@ class PlantNode(Node):
     def _pace(self) -> None:
         self._lower = realtime_priority(self, self.params.config.realtime_priority,
                                         "realtime pacer (every thread)", process_threads())
-        dt_ns = self.plant.dt_ns
         while not (self._stop_pacing.is_set() or self.finished.done()):
-            remaining = self._t0 + (self.plant.k + 1) * dt_ns - time.monotonic_ns()
+            remaining = self.pacer.wait_ns(self.plant.k, time.monotonic_ns())
             if remaining > 0 and self._stop_pacing.wait(remaining / 1e9):
                 return
             try:
@@ -371,8 +294,8 @@ class PlantNode(Node):
 
     def destroy_node(self) -> None:
         self._stop_pacing.set()
-        if self._pacer is not None and self._pacer is not threading.current_thread():
-            self._pacer.join()
+        if self._pacing is not None and self._pacing is not threading.current_thread():
+            self._pacing.join()
         if self._lower is not None:
             self._lower()
         if self._senders is not None:
@@ -383,18 +306,12 @@ class PlantNode(Node):
         plant = self.plant
         cfg = self.params.config
         now = time.monotonic_ns()
-        due = (now - self._t0) // plant.dt_ns
-        behind = due - plant.k
-        if behind > _CATCH_UP:
-            # Far too late (the machine stalled): skip ahead rather than race through the
-            # backlog; the skipped steps are counted, the grid is kept.
-            self.skipped += behind - 1
-            self._t0 += (behind - 1) * plant.dt_ns
-            self.get_logger().warn(f"realtime: {behind} steps late, skipped {behind - 1}",
+        steps, skipped = self.pacer.due(plant.k, now)
+        if skipped:  # far too late (the machine stalled): skipped ahead, the grid kept
+            self.get_logger().warn(f"realtime: {skipped + 1} steps late, skipped {skipped}",
                                    throttle_duration_sec=1.0)
-            behind = 1
         timeout_steps = cfg.command_timeout / cfg.dt
-        for _ in range(behind):
+        for _ in range(steps):
             if plant.k - self._last_command_k > timeout_steps:
                 if not self.safe:
                     self.safe = True
@@ -408,67 +325,42 @@ class PlantNode(Node):
                 return
             if self._done():
                 return
-            if now - self._t0 - plant.k * plant.dt_ns > _LATE_NS:
-                self.late += 1
+            self.pacer.published(plant.k, now)
             self._publish_state()
 
     def _delta_p_senders(self) -> dict[bytes, tuple[str, bool]]:
-        """The ``delta_p`` publishers the graph shows: gid → (node, whether the node takes the
-        states, i.e. is a controller). Left out, so that their ΔP wait: one whose node the
-        graph does not know yet, and one not among the states' readers while the graph does
-        not show every reader by its node (a controller's subscription may show after its
-        publisher; a ΔP of its refused would be lost, and the run would wait for ever)."""
-        def key(info):
-            return f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+        """The ``delta_p`` publishers the graph shows: gid → (node, whether it takes the
+        states), as :func:`pam_arm_sim.sender_gate.graph_senders` tells them apart."""
+        return graph_senders(self.get_subscriptions_info_by_topic(self._state_pub.topic_name),
+                             self._state_pub.get_subscription_count(),
+                             self.get_publishers_info_by_topic(self._command_sub.topic_name))
 
-        infos = self.get_subscriptions_info_by_topic(self._state_pub.topic_name)
-        readers = {key(i) for i in infos if i.node_name != _NODE_UNKNOWN}
-        every_reader = (all(i.node_name != _NODE_UNKNOWN for i in infos)
-                        and len(infos) >= self._state_pub.get_subscription_count())
-        senders = {}
-        for i in self.get_publishers_info_by_topic(self._command_sub.topic_name):
-            controller = key(i) in readers
-            if i.node_name != _NODE_UNKNOWN and (controller or every_reader):
-                senders[bytes(i.endpoint_gid)] = (key(i), controller)
-        return senders
-
-    def _intruders(self) -> list[str]:
-        """Lockstep: nodes that publish ``delta_p`` without taking the states, so not a
-        controller: named (even before they send anything), their ΔP refused one by one by
-        :meth:`_take_commands`, which asks the graph itself."""
+    def _not_controllers(self) -> list[str]:
+        """Lockstep: nodes publishing ``delta_p`` but taking no states, named even before they
+        send; their ΔP are refused one by one by :meth:`_take_commands`."""
         senders = self._delta_p_senders()
         return sorted({node for node, controller in senders.values() if not controller})
 
     def _on_progress(self) -> None:
         if self._lockstep and not self.finished.done():
-            intruders = self._intruders()
-            if intruders:
+            others = self._not_controllers()
+            if others:
                 self.get_logger().warn(
-                    f"lockstep: {', '.join(intruders)} publish(es) on "
+                    f"lockstep: {', '.join(others)} publish(es) on "
                     f"{self._command_sub.topic_name} but take(s) no states: not the controller, "
                     "so its messages are refused",
                     throttle_duration_sec=10.0)
         if not self.started or self.finished.done():
             return
-        now, k = time.monotonic(), self.plant.k
-        rate = (k - self._progress[1]) / (now - self._progress[0])
-        self._progress = (now, k)
         cfg = self.params.config
-        total = f" of {cfg.duration:g}" if cfg.duration else ""
-        extra = f", {self.skipped} skipped" if self.skipped else ""
-        extra += f", {self.late} late > 1 ms" if self.late else ""
-        extra += ", SAFE STATE" if self.safe else ""
-        if self.longest_gap_ns > 10 * self.plant.dt_ns:
-            extra += (f", longest gap between states {self.longest_gap_ns / 1e6:.0f} ms "
-                      f"(before t = {self.longest_gap_at:.3f} s)")
-        self.get_logger().info(f"t = {self.plant.t:.1f}{total} s, {rate:.0f} steps/s "
-                               f"({rate * cfg.dt:.1f}x real time){extra}")
+        self.get_logger().info(self.stats.progress(time.monotonic(), self._status(), cfg.dt,
+                                                   self.plant.dt_ns, cfg.duration))
 
     def _on_watch(self) -> None:
         if self.finished.done():
             return
         if self._senders is not None:
-            self._take_commands()  # a bell that rang before its ΔP came, a sender now shown
+            self._take_commands()  # a wake-up that came before its ΔP, a sender now shown
         if not self.started:
             # Start once the peers are there and every subscriber the graph shows (a recorder
             # too) is matched, and that has held for a few checks: who joins at the same
@@ -481,7 +373,7 @@ class PlantNode(Node):
                                        throttle_duration_sec=5.0)
             if self._ready_checks >= 4:
                 self._start()
-                self._progress = (time.monotonic(), 0)
+                self.stats.running(time.monotonic())
             return
         if not self._lockstep:
             return

@@ -222,7 +222,7 @@ def test_a_second_publisher_of_delta_p_in_lockstep_is_refused_and_the_run_is_the
     assert plant.plant.k == STEPS and controller.answered == STEPS
     q, qdot = offline_final_state()
     assert plant.plant.q == q and plant.plant.qdot == qdot
-    assert plant.intruders == {"/intruder": len(at_steps)}
+    assert plant.gate.refused == {"/intruder": len(at_steps)}
     assert plant.plant.rejected == len(at_steps)
     assert plant.report().values["refused delta_p senders"] == 1
     assert spin_until(executor, lambda: probe.said(
@@ -237,7 +237,7 @@ def run_clean(executor, spin_until, nodes) -> None:
     for n in nodes:
         executor.add_node(n)
     assert spin_until(executor, lambda: plant.finished.done(), timeout=120)
-    assert plant.plant.k == STEPS and plant.plant.rejected == 0 and plant.intruders == {}
+    assert plant.plant.k == STEPS and plant.plant.rejected == 0 and plant.gate.refused == {}
     assert (plant.plant.q, plant.plant.qdot) == offline_final_state()
 
 
@@ -280,17 +280,17 @@ def test_a_controller_whose_subscription_the_graph_does_not_show_yet_is_not_refu
     assert hidden == [0, 0, 0]  # the first answer waited through three looks
 
 
-def test_a_look_at_the_graph_before_the_run_does_not_make_the_controller_an_intruder(
+def test_a_look_at_the_graph_before_the_run_does_not_refuse_the_controller_for_ever(
         context, executor, spin_until):
-    # Before the run the plant names intruders every 2 s. One look fell between the
-    # controller's publisher and its subscription coming on the graph (it makes them in that
-    # order); that verdict was kept, and the controller's first answer was refused for ever.
+    # Before the run the plant names every 2 s the nodes that are not controllers. One look
+    # at the graph fell between the controller's publisher and its subscription coming on it
+    # (it makes them in that order); that verdict was kept, and the controller's first answer was refused for ever.
     nodes = graph.build(context, SCENARIO.parameters())
     plant = nodes[-1]
     assert spin_until(executor, lambda: plant._delta_p_senders())  # nothing spun: not started
     shows = plant._delta_p_senders
     plant._delta_p_senders = lambda: {g: (node, False) for g, (node, _) in shows().items()}
-    assert plant._intruders() == ["/pam_arm_controller"]  # the moment's look
+    assert plant._not_controllers() == ["/pam_arm_controller"]  # the moment's look
     plant._delta_p_senders = shows
     run_clean(executor, spin_until, nodes)
 

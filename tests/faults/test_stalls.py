@@ -26,7 +26,7 @@ def test_realtime_plant_stalled_counts_late_states_then_skips(
     assert spin_until(executor, lambda: plant.plant.k > 200, timeout=30)
     step = plant.plant.step
     for stall, what in ((0.03, "late"), (0.3, "skipped")):
-        late, skipped, k = plant.late, plant.skipped, plant.plant.k
+        late, skipped, k = plant.pacer.late, plant.pacer.skipped, plant.plant.k
         stalls = [stall]
 
         def stalled_step(dp, stalls=stalls):
@@ -38,14 +38,14 @@ def test_realtime_plant_stalled_counts_late_states_then_skips(
         assert spin_until(executor, lambda: not stalls and plant.plant.k > k + 50, timeout=10)
         plant.plant.step = step
         # The plant saw its own stall: no state went out for at least that long.
-        assert plant.longest_gap_ns >= stall * 1e9, (plant.longest_gap_ns, stall)
+        assert plant.stats.longest_gap_ns >= stall * 1e9, (plant.stats.longest_gap_ns, stall)
         # At least stall/dt − 1 steps fell due during the stall: published late in a burst
         # when it was short (≤ 100 steps), skipped (and said so) when it was long.
         behind = round(stall / 1e-3) - 1
-        if what == "late" and plant.skipped == skipped:
-            assert plant.late - late >= behind, (plant.late, late)
+        if what == "late" and plant.pacer.skipped == skipped:
+            assert plant.pacer.late - late >= behind, (plant.pacer.late, late)
         else:
-            assert plant.skipped - skipped >= behind, (plant.skipped, skipped)
+            assert plant.pacer.skipped - skipped >= behind, (plant.pacer.skipped, skipped)
             assert spin_until(executor, lambda: probe.said("pam_arm_sim", "steps late, skipped"),
                               timeout=10)
     assert spin_until(executor, lambda: probe.said("pam_arm_sim", "late > 1 ms"), timeout=10)
