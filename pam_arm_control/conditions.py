@@ -8,12 +8,28 @@ import math
 import warnings
 from dataclasses import dataclass
 from types import SimpleNamespace
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:  # for the annotations only: law.py imports this module
-    from pam_arm_control.law import SuperTwisting
+from typing import Protocol
 
 __all__ = ["StaConditions", "sta_conditions", "AstaConditions", "asta_conditions"]
+
+
+class StaGains(Protocol):
+    """The gains of a super-twisting law (eq. 29) that eq. 30 is about."""
+
+    gain: float  #: λ
+    integral_gain: float  #: W
+    exponent: float  #: ρ
+
+
+class AstaGains(Protocol):
+    """The parameters of an adaptive-gain super-twisting law that its conditions are about."""
+
+    initial_gain: float  #: α(0)
+    min_gain: float  #: α_m
+    mu: float  #: μ, the bound of the real sliding mode [rad/s]
+
+    def beta(self, alpha: float) -> float:
+        """β = 2εα + λ + 4ε², tied to α."""
 
 
 @dataclass(frozen=True)
@@ -37,7 +53,7 @@ class StaConditions:
     def satisfied(self) -> bool:
         return self.W_ok and self.lambda_ok and self.rho_ok
 
-    def explain(self, law: SuperTwisting) -> str:
+    def explain(self, law: StaGains) -> str:
         """One sentence: which condition holds and which fails."""
         parts = [
             f"W = {law.integral_gain:g} {'>' if self.W_ok else '<='} Φ/Γm = {self.W_min:.4f}",
@@ -49,7 +65,7 @@ class StaConditions:
         return "eq. 30: " + "; ".join(parts) + f" — the sufficient conditions {verdict}"
 
 
-def sta_conditions(law: SuperTwisting, phi: float = 0.5, gamma_min: float = 0.9,
+def sta_conditions(law: StaGains, phi: float = 0.5, gamma_min: float = 0.9,
                    gamma_max: float = 1.1, warn: bool = True) -> StaConditions:
     """Check eq. 30 for the gains of ``law`` with the bounds Φ, Γm, ΓM of section 3.
 
@@ -96,7 +112,7 @@ class AstaConditions:
     def satisfied(self) -> bool:
         return self.start_ok and self.mu_ok
 
-    def explain(self, law) -> str:
+    def explain(self, law: AstaGains) -> str:
         parts = [f"α(0) = {law.initial_gain:g} {'>' if self.start_ok else '<='} α_m = "
                  f"{law.min_gain:g}",
                  f"μ = {law.mu:g} {'>' if self.mu_ok else '<='} the accuracy of s "
@@ -107,9 +123,9 @@ class AstaConditions:
         return "ASTA (Shtessel et al. 2012): " + "; ".join(parts) + f" — the conditions {verdict}"
 
 
-def asta_conditions(law, lipschitz: float | None = None, dt: float = 0.001,
+def asta_conditions(law: AstaGains, lipschitz: float | None = None, dt: float = 0.001,
                     warn: bool = True) -> AstaConditions:
-    """Check the ASTA ``law`` (an AdaptiveSuperTwisting) as :class:`AstaConditions` says;
+    """Check the ASTA ``law`` (an ``AdaptiveSuperTwisting``) as :class:`AstaConditions` says;
     ``lipschitz`` is the differentiator's L when q̇ comes from it (None: the measured q̇).
     Issues a :class:`UserWarning` when a condition fails."""
     floor = 1.5 * lipschitz * dt if lipschitz else 0.0
