@@ -9,18 +9,18 @@ import threading
 import time
 from typing import Any, Callable, Iterable, Iterator
 
-from rosgraph_msgs.msg import Clock
-
+from pam_arm_common.names import CLOCK
+from pam_arm_common.ros.messages import topic_class
 from pam_arm_common.simtime import ns_to_sec_nanosec
 
-__all__ = ["Pacer", "Stopped", "prefetched"]
+__all__ = ["Timeline", "Stopped", "prefetched"]
 
 
 class Stopped(Exception):
     """Raised in the player when it is asked to stop."""
 
 
-class Pacer:
+class Timeline:
     """The playback's timeline: message times relative to the start [ns of wall time], the
     start shifted by the time spent paused; ``clock_pub`` (None = no clock) ticks on it at
     ``clock_hz`` with the bag time ``first + rate × elapsed`` [ns].
@@ -38,7 +38,7 @@ class Pacer:
         self.paused = paused
         self.should_stop = should_stop
         self.spin = spin
-        self.clock_msg = Clock()
+        self.clock_msg = topic_class(CLOCK)()
         self.start = time.perf_counter_ns()
         self.next_clock = self.start
 

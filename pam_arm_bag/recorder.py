@@ -22,21 +22,21 @@ It does what ``ros2 bag record -s mcap --storage-preset-profile zstd_fast`` does
   from ``/parameter_events``, stored as snapshots (see :mod:`pam_arm_bag.parameters`);
 - SIGINT and SIGTERM close a valid bag; after SIGKILL, ``pam-arm bag reindex`` recovers it.
 
-Parameters: ``output`` (string, the bag folder to create; empty = ``pam_arm_<date-time>`` in
-the working directory; refuses to overwrite), ``topics`` (string[]; empty = all), ``depth``
-(int, subscription history), ``use_sim_time`` (bool, default true).
+Parameters (:class:`RecorderConfig`): ``output`` (string, the bag folder to create; empty =
+``pam_arm_<date-time>`` in the working directory; refuses to overwrite), ``topics`` (string[];
+empty = all), ``depth`` (int, subscription history), and ``use_sim_time`` (bool, default true).
 """
 
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent, ParameterType
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
@@ -45,42 +45,40 @@ from pam_arm_bag.errors import BagError
 from pam_arm_bag.peer_parameters import PeerParameters
 from pam_arm_bag.writer import BagWriter
 from pam_arm_common.diagnostics import WARN, Report
-from pam_arm_common.names import (
-    CLOCK,
-    CONTROLLER_STATE,
-    DELTA_P,
-    JOINT_STATES,
-    PLANT_STATE,
-    RECORDER_NODE,
-    REFERENCE,
-)
+from pam_arm_common.names import CLOCK, RECORDER_NODE, TOPIC_TYPES
 from pam_arm_common.ros.diagnostics import Diagnostics
 from pam_arm_common.ros.internals import deliver_message_info
 from pam_arm_common.ros.messages import message_class
-from pam_arm_common.ros.parameters import use_sim_time_by_default
+from pam_arm_common.ros.parameters import ConfigParameters, use_sim_time_by_default
 from pam_arm_common.ros.process import StartupError, run
 from pam_arm_common.ros.qos import adapt_request_to_offers, qos_from_profile
+from pam_arm_common.schema import Config, parameter
 
-__all__ = ["RecorderNode", "main", "GRAPH_TOPICS", "ALWAYS", "PARAMETER_EVENTS"]
+__all__ = ["RecorderNode", "RecorderConfig", "main"]
 
 #: ROS's own topic of parameter changes (every node publishes on it).
 PARAMETER_EVENTS = "/parameter_events"
 
-#: The pam-arm graph's topics and their types (docs/contracts.md), subscribed before discovery sees
-#: them. Relative names resolve in the recorder's namespace, like the nodes' own.
-GRAPH_TOPICS = {
-    JOINT_STATES: "sensor_msgs/msg/JointState",
-    REFERENCE: "trajectory_msgs/msg/JointTrajectory",
-    DELTA_P: "std_msgs/msg/Float64",
-    CONTROLLER_STATE: "std_msgs/msg/Float64MultiArray",
-    PLANT_STATE: "std_msgs/msg/Float64MultiArray",
-    CLOCK: "rosgraph_msgs/msg/Clock",
-    PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
-}
+#: The pam-arm graph's topics and their types, subscribed before discovery sees them.
+#: Relative names resolve in the recorder's namespace, like the nodes' own.
+GRAPH_TOPICS = {**TOPIC_TYPES, PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent"}
 #: Always recorded, whatever ``topics`` says: they are what explains a run.
 ALWAYS = (CLOCK, PARAMETER_EVENTS)
 
 _POLL_PERIOD = 0.1  # [s] rosbag2's topic_polling_interval
+
+
+@dataclass(frozen=True)
+class RecorderConfig(Config):
+    """The recorder's parameters (the ROS names are the contract of docs/contracts.md)."""
+
+    output: str = parameter("", "bag folder to create (never overwritten); empty = "
+                            "pam_arm_<date-time>", read_only=True)
+    topics: tuple = parameter((), "topics to record (relative names resolve in this node's "
+                              "namespace); empty = every topic of the graph; /clock and "
+                              "/parameter_events always", item=str, read_only=True)
+    depth: int = parameter(1000, "history depth of each subscription [messages]", low=1,
+                           read_only=True)
 
 
 class _Tap:
@@ -122,6 +120,9 @@ class RecorderNode(Node):
 
     def __init__(self, node_name: str = RECORDER_NODE, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        use_sim_time_by_default(self)
+        #: A bad start value is a StartupError, the node destroyed (see ConfigParameters).
+        self.params = ConfigParameters(self, RecorderConfig)
         try:
             self._start()
         except BaseException:
@@ -129,23 +130,10 @@ class RecorderNode(Node):
             raise
 
     def _start(self) -> None:
-        use_sim_time_by_default(self)
-        self.declare_parameter("output", "", ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description="bag folder to create (never overwritten); empty = pam_arm_<date-time>"))
-        self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-            description="topics to record (relative names resolve in this node's namespace); "
-                        "empty = every topic of the graph; /clock and /parameter_events always"))
-        self.declare_parameter("depth", 1000, ParameterDescriptor(
-            type=ParameterType.PARAMETER_INTEGER, read_only=True,
-            description="history depth of each subscription [messages]"))
-        output = self.get_parameter("output").value or datetime.now().strftime(
-            "pam_arm_%Y_%m_%d-%H_%M_%S")
-        requested = self.get_parameter_or("topics", Parameter("topics", value=[])).value or []
-        self.depth = int(self.get_parameter("depth").value)
-        if self.depth < 1:
-            raise ValueError(f"depth = {self.depth}: must be >= 1")
+        cfg = self.params.config
+        output = cfg.output or datetime.now().strftime("pam_arm_%Y_%m_%d-%H_%M_%S")
+        requested = cfg.topics
+        self.depth = cfg.depth
         self.use_sim_time = bool(self.get_parameter("use_sim_time").value)
         self._requested = {self.resolve_topic_name(t) for t in requested if t}
         if self._requested:
@@ -346,7 +334,9 @@ def main(args: list[str] | None = None) -> int:
     def build(context) -> list[Node]:
         try:
             return [RecorderNode(context=context)]
-        except Exception as exc:  # a bag that exists, a bad parameter: one line, exit 2
+        except StartupError:  # a bad parameter, said already in one line
+            raise
+        except Exception as exc:  # a bag that exists: one line, exit 2
             raise StartupError(f"{RECORDER_NODE}: {exc}") from None
 
     return run(build, args)

@@ -37,15 +37,14 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
-from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from pam_arm_bag.errors import BagError
-from pam_arm_bag.playback import Pacer, Stopped, prefetched
+from pam_arm_bag.playback import Stopped, Timeline, prefetched
 from pam_arm_bag.reader import BagReader
-from pam_arm_common.names import CLOCK, MODES, PLANT_NODE, REALTIME
+from pam_arm_common.names import CLOCK, MODES, PLANT_NODE, REALTIME, TOPIC_TYPES
 from pam_arm_common.ros.clocks import wall_timer
-from pam_arm_common.ros.messages import message_class
+from pam_arm_common.ros.messages import message_class, topic_class
 from pam_arm_common.ros.process import run
 from pam_arm_common.ros.qos import adapt_offer_to_recorded_offers
 
@@ -54,7 +53,6 @@ __all__ = ["ReplayNode", "ReplayStats", "replayed_topics", "main", "parse_argume
 #: Publisher history for replay (1 s at 1 kHz): a reliable publisher drops what a lagging
 #: subscriber has not acknowledged once its history is full, so keep plenty.
 REPLAY_DEPTH = 1000
-_CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 
 
 @dataclass
@@ -131,9 +129,9 @@ class ReplayNode(Node):
         self.clock_pub = None
         if clock_hz > 0:
             self.clock_pub = self.create_publisher(
-                Clock, CLOCK, QoSProfile(depth=REPLAY_DEPTH,
-                                         reliability=ReliabilityPolicy.RELIABLE,
-                                         durability=DurabilityPolicy.VOLATILE))
+                topic_class(CLOCK), CLOCK, QoSProfile(depth=REPLAY_DEPTH,
+                                                      reliability=ReliabilityPolicy.RELIABLE,
+                                                      durability=DurabilityPolicy.VOLATILE))
         start = reader.start_time or 0
         self.first = start + round(start_offset * 1e9)
         #: Completes when the playback :meth:`start` began has ended.
@@ -149,7 +147,7 @@ class ReplayNode(Node):
         for name, info in sorted(self.reader.topics.items()):
             if wanted is not None and name not in wanted:
                 continue
-            if self.clock_hz > 0 and info.type == _CLOCK_TYPE:
+            if self.clock_hz > 0 and info.type == TOPIC_TYPES[CLOCK]:
                 continue  # the player's clock replaces the recorded one
             try:
                 cls = message_class(info.type)
@@ -205,17 +203,17 @@ class ReplayNode(Node):
         messages = prefetched(self.reader.messages(list(pubs), start=first), should_stop)
         try:
             head = list(itertools.islice(messages, 1))  # read before the clock starts
-            pacer = Pacer(first, rate, self.clock_pub, self.clock_hz, lambda: self.paused,
-                          should_stop, spin)
+            timeline = Timeline(first, rate, self.clock_pub, self.clock_hz,
+                                lambda: self.paused, should_stop, spin)
             for msg in itertools.chain(head, messages):
                 due_rel = round((msg.log_time - first) / rate)
-                pacer.publish_clock_until(due_rel)
-                pacer.wait_until(due_rel)
+                timeline.publish_clock_until(due_rel)
+                timeline.wait_until(due_rel)
                 pubs[msg.topic].publish(msg.data)
-                stats.lateness.append(pacer.lateness(due_rel))
+                stats.lateness.append(timeline.lateness(due_rel))
                 stats.published[msg.topic] = stats.published.get(msg.topic, 0) + 1
             if self.reader.end_time is not None:
-                pacer.publish_clock_until(round((self.reader.end_time - first) / rate))
+                timeline.publish_clock_until(round((self.reader.end_time - first) / rate))
         except Stopped:
             return False
         finally:

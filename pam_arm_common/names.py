@@ -11,7 +11,7 @@ from __future__ import annotations
 __all__ = [
     "PLANT_NODE", "REFERENCE_NODE", "CONTROLLER_NODE", "RECORDER_NODE", "BRIDGE_NODE",
     "LOOP_NODES", "JOINT_STATES", "REFERENCE", "DELTA_P", "CONTROLLER_STATE", "PLANT_STATE",
-    "CLOCK", "ARM_MARKERS", "FRAME", "JOINT", "LAWS", "PAPER_LAWS", "VELOCITY_SOURCES", "MODES",
+    "CLOCK", "TOPIC_TYPES", "ARM_MARKERS", "FRAME", "JOINT", "LAWS", "PAPER_LAWS", "VELOCITY_SOURCES", "MODES",
     "REALTIME", "LOCKSTEP", "PROFILES", "STATE_FIELDS", "PLANT_STATE_FIELDS", "UNKNOWN_NODE",
     "run_name",
 ]
@@ -32,6 +32,16 @@ DELTA_P = "delta_p"
 CONTROLLER_STATE = "controller_state"
 PLANT_STATE = "plant_state"
 CLOCK = "/clock"
+#: The message type of each topic of the loop, as ROS names it (docs/contracts.md,
+#: "Topics"): the nodes make their endpoints with these, the recorder subscribes them early.
+TOPIC_TYPES = {
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    REFERENCE: "trajectory_msgs/msg/JointTrajectory",
+    DELTA_P: "std_msgs/msg/Float64",
+    CONTROLLER_STATE: "std_msgs/msg/Float64MultiArray",
+    PLANT_STATE: "std_msgs/msg/Float64MultiArray",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}
 #: The bridge's drawing of the arm (visualization_msgs/MarkerArray), in frame FRAME.
 ARM_MARKERS = "arm_markers"
 FRAME = "base"

@@ -36,9 +36,6 @@ import time
 from rclpy.clock import JumpThreshold
 from rclpy.duration import Duration
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
-from trajectory_msgs.msg import JointTrajectory
 
 from pam_arm_common import wire
 from pam_arm_common.diagnostics import WARN, Report
@@ -54,6 +51,7 @@ from pam_arm_common.names import (
 )
 from pam_arm_common.ros.clocks import SimClock, wall_timer
 from pam_arm_common.ros.diagnostics import Diagnostics
+from pam_arm_common.ros.messages import topic_class
 from pam_arm_common.ros.parameters import ConfigParameters, use_sim_time_by_default
 from pam_arm_common.ros.process import run
 from pam_arm_common.ros.qos import LOOP_QOS
@@ -99,11 +97,12 @@ class ControllerNode(ManagedNode):
         # bytes, a fraction of the cost; messages of another layout take the ordinary path.
         self._joint_wire, self._reference_wire = wire.joint_state(JOINT), wire.reference(JOINT)
         self._command_wire, self._state_wire = wire.float64(), wire.float64_array(STATE_FIELDS)
-        self._command_pub = self.create_publisher(Float64, DELTA_P, LOOP_QOS)
-        self._state_pub = self.create_publisher(Float64MultiArray, CONTROLLER_STATE, LOOP_QOS)
-        self._state_sub = self.create_subscription(JointState, JOINT_STATES,
+        self._command_pub = self.create_publisher(topic_class(DELTA_P), DELTA_P, LOOP_QOS)
+        self._state_pub = self.create_publisher(topic_class(CONTROLLER_STATE), CONTROLLER_STATE,
+                                                LOOP_QOS)
+        self._state_sub = self.create_subscription(topic_class(JOINT_STATES), JOINT_STATES,
                                                    self._on_joint_state_data, LOOP_QOS, raw=True)
-        self._reference_sub = self.create_subscription(JointTrajectory, REFERENCE,
+        self._reference_sub = self.create_subscription(topic_class(REFERENCE), REFERENCE,
                                                        self._on_reference_data, LOOP_QOS, raw=True)
         wall_timer(self, 0.5, self._on_watch)
         self._plant_mode = PlantMode(self, self._state_sub.topic_name, self._follow)
@@ -213,14 +212,14 @@ class ControllerNode(ManagedNode):
     def _on_joint_state_data(self, data: bytes) -> None:
         fast = self._joint_wire.read(data)  # (sec, nanosec, q, q̇, τ) of our one-joint layout
         if fast is None:  # another layout: decoded, checked
-            got = state_values(deserialize_message(data, JointState))
+            got = state_values(deserialize_message(data, topic_class(JOINT_STATES)))
             return self._refuse(*got) if isinstance(got, Refused) else self._take_state(*got)
         self._take_state(fast[0] * 1_000_000_000 + fast[1], fast[2], fast[3])
 
     def _on_reference_data(self, data: bytes) -> None:
         fast = self._reference_wire.read(data)  # (sec, nanosec, q_d, q̇_d, q̈_d)
         if fast is None:
-            got = reference_values(deserialize_message(data, JointTrajectory))
+            got = reference_values(deserialize_message(data, topic_class(REFERENCE)))
             return self._refuse(*got) if isinstance(got, Refused) else self._take_reference(*got)
         self._take_reference(fast[0] * 1_000_000_000 + fast[1], fast[2:])
 

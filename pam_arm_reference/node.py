@@ -12,13 +12,12 @@ from __future__ import annotations
 import math
 
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from trajectory_msgs.msg import JointTrajectory
 
 from pam_arm_common import wire
 from pam_arm_common.names import CLOCK, JOINT, REFERENCE, REFERENCE_NODE
 from pam_arm_common.ros.clocks import SimClock, wall_timer
 from pam_arm_common.ros.graph import reaches_all
+from pam_arm_common.ros.messages import topic_class
 from pam_arm_common.ros.parameters import ConfigParameters, use_sim_time_by_default
 from pam_arm_common.ros.process import run
 from pam_arm_common.ros.qos import LOOP_QOS
@@ -42,8 +41,8 @@ class ReferenceNode(Node):
         # Serialized in and out (pam_arm_common.wire): the same bytes, a fraction of the cost.
         self._reference_wire = wire.reference(JOINT)
         self._msg = b""
-        self._pub = self.create_publisher(JointTrajectory, REFERENCE, LOOP_QOS)
-        self.create_subscription(Clock, CLOCK, self._on_clock, LOOP_QOS, raw=True)
+        self._pub = self.create_publisher(topic_class(REFERENCE), REFERENCE, LOOP_QOS)
+        self.create_subscription(topic_class(CLOCK), CLOCK, self._on_clock, LOOP_QOS, raw=True)
         # Until the controller's subscription (and those of the nodes in wait_for) is matched,
         # the newest reference is held and sent from this timer: lost, the first one would
         # stall a lockstep run, or be missing from its bag.

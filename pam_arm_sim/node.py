@@ -28,9 +28,6 @@ import time
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
 
 from pam_arm_common import wire
 from pam_arm_common.diagnostics import Report
@@ -47,6 +44,7 @@ from pam_arm_common.names import (
 from pam_arm_common.ros.clocks import wall_timer
 from pam_arm_common.ros.diagnostics import Diagnostics
 from pam_arm_common.ros.graph import matched, node_key
+from pam_arm_common.ros.messages import topic_class
 from pam_arm_common.ros.parameters import ConfigParameters
 from pam_arm_common.ros.process import run
 from pam_arm_common.ros.qos import LOOP_QOS
@@ -86,17 +84,18 @@ class PlantNode(Node):
         self._state_wire, self._clock_wire = wire.joint_state(JOINT), wire.clock()
         self._command_wire = wire.float64()
         self._truth_wire = wire.float64_array(PLANT_STATE_FIELDS)
-        self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_QOS)
-        self._truth_pub = self.create_publisher(Float64MultiArray, PLANT_STATE, LOOP_QOS)
-        self._clock_pub = self.create_publisher(Clock, CLOCK, LOOP_QOS)
+        self._state_pub = self.create_publisher(topic_class(JOINT_STATES), JOINT_STATES, LOOP_QOS)
+        self._truth_pub = self.create_publisher(topic_class(PLANT_STATE), PLANT_STATE, LOOP_QOS)
+        self._clock_pub = self.create_publisher(topic_class(CLOCK), CLOCK, LOOP_QOS)
         self._lockstep = cfg.mode == "lockstep"
-        self._command_sub = self.create_subscription(Float64, DELTA_P, self._on_delta_p, LOOP_QOS,
+        command = topic_class(DELTA_P)
+        self._command_sub = self.create_subscription(command, DELTA_P, self._on_delta_p, LOOP_QOS,
                                                      raw=True)
         # Lockstep: the ΔP are taken from this one, with their senders; the executor's above
         # only wakes the plant up. Made after it: a message from another process was then
         # always there at the wake-up (made before, 1.7 % of the wake-ups came first and the
         # step waited for the watch timer).
-        self._senders = (SenderSubscription(self, Float64, DELTA_P, LOOP_QOS) if self._lockstep
+        self._senders = (SenderSubscription(self, command, DELTA_P, LOOP_QOS) if self._lockstep
                          else None)
         #: Lockstep: whose ΔP make a step, and the counts of those refused.
         self.gate = SenderGate(self._state_pub.topic_name)
@@ -231,7 +230,7 @@ class PlantNode(Node):
 
     def _on_command(self, data: bytes) -> None:
         fast = self._command_wire.read(data)
-        value = fast[0] if fast is not None else deserialize_message(data, Float64).data
+        value = fast[0] if fast is not None else deserialize_message(data, topic_class(DELTA_P)).data
         plant = self.plant
         good = plant.accepts(value)
         if good:

@@ -24,7 +24,7 @@ from pam_arm_common.schema import (
     wait_for_parameter,
 )
 from pam_arm_common.simtime import seconds
-from pam_arm_sim.model import TABLE_2, PRESETS, BatchModel, Model, preset, rk4_lag_step, rk4_step
+from pam_arm_sim.model import PRESETS, TABLE_2, BatchModel, Model, preset, rk4_lag_step, rk4_step
 from pam_arm_sim.sensors import BatchSensors, Sensors
 
 __all__ = ["PlantConfig", "Plant", "BatchPlant", "PLAUSIBLE_DELTA_P", "STATE_BOUND",

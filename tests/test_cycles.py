@@ -19,7 +19,8 @@ def module_name(path: Path, root: Path) -> str:
 
 def graph(root: Path, packages=CHECKED) -> dict[str, set[str]]:
     """Module → the project modules it imports."""
-    paths = {module_name(p, root): p for package in packages for p in (root / package).rglob("*.py")}
+    paths = {module_name(p, root): p
+             for package in packages for p in (root / package).rglob("*.py")}
     edges: dict[str, set[str]] = {}
     for name, path in paths.items():
         found = set()

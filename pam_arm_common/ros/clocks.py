@@ -26,7 +26,6 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rosgraph_msgs.msg import Clock
 
 from pam_arm_common import wire
 from pam_arm_common.names import CLOCK
@@ -35,6 +34,7 @@ from pam_arm_common.ros.internals import (
     set_ros_time,
     take_over_time_source,
 )
+from pam_arm_common.ros.messages import topic_class
 from pam_arm_common.simtime import stamp_to_ns
 
 __all__ = ["SimClock", "wall_timer"]
@@ -59,13 +59,13 @@ class SimClock:
         if polled:
             # Depth 1: what waits is the newest tick; best effort takes any publisher.
             qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-            self._polled = UnservedSubscription(node, Clock, CLOCK, qos)
+            self._polled = UnservedSubscription(node, topic_class(CLOCK), CLOCK, qos)
 
     def on_clock(self, data: bytes) -> int:
         """Take one serialized ``rosgraph_msgs/Clock``: set the clocks; returns its time [ns]."""
         stamp = self._wire.read(data)
         t_ns = (stamp[0] * 1_000_000_000 + stamp[1] if stamp is not None
-                else stamp_to_ns(deserialize_message(data, Clock).clock))
+                else stamp_to_ns(deserialize_message(data, topic_class(CLOCK)).clock))
         set_ros_time(self._source, t_ns)
         return t_ns
 

@@ -55,9 +55,9 @@ from rclpy.type_support import check_is_valid_msg_type
 
 from pam_arm_common.msgdefs import share_directories
 
-__all__ = ["RCLPY_VERSION", "RCLError", "UnservedSubscription", "SerializedTaker", "parameter_overrides",
-           "destroy_parameter_client", "take_over_time_source", "set_ros_time",
-           "intercept_change_state", "lifecycle_state", "lifecycle_transitions",
+__all__ = ["RCLPY_VERSION", "RCLError", "UnservedSubscription", "SerializedTaker",
+           "parameter_overrides", "destroy_parameter_client", "take_over_time_source",
+           "set_ros_time", "intercept_change_state", "lifecycle_state", "lifecycle_transitions",
            "destroy_state_machine", "deliver_message_info"]
 
 #: The rclpy every use below was read against (Jazzy's, from the pip wheels).

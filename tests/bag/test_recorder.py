@@ -32,9 +32,11 @@ from pam_arm_bag import (
     TruncatedBagError,
     reindex,
 )
-from pam_arm_bag.recorder import RecorderNode
+from pam_arm_bag.recorder import RecorderConfig, RecorderNode
 from pam_arm_bag.replay import ReplayNode
 from pam_arm_common.msgdefs import type_hash
+from pam_arm_common.ros.process import StartupError
+from pam_arm_common.schema import specs
 
 #: Test publishers keep every message until it is acknowledged (a test publishes faster than
 #: the graph's 1 kHz), so that a loss can only be the recorder's.
@@ -156,6 +158,24 @@ def test_hidden_topics_are_left_out_as_ros2_bag_record_a_does(context, tmp_path)
         assert [t for t in ("/extra", "/arm2/joint_states", "/_hidden", "/arm2/_private/x",
                             "/arm2/x_y") if rec._wanted(t)] == ["/extra", "/arm2/joint_states",
                                                                  "/arm2/x_y"]
+    finally:
+        rec.destroy_node()
+
+
+def test_its_parameters_come_from_the_schema_a_bad_one_refused_in_one_line(
+        context, tmp_path):
+    assert [(s.name, s.kind, s.default, s.read_only) for s in specs(RecorderConfig)] == [
+        ("output", "string", "", True), ("topics", "string[]", (), True),
+        ("depth", "integer", 1000, True)]
+    refused = r"^pam_arm_recorder: parameter depth = 0: must be >= 1$"
+    with pytest.raises(StartupError, match=refused):
+        RecorderNode(context=context, parameter_overrides=[
+            Parameter("output", value=str(tmp_path / "never")), Parameter("depth", value=0)])
+    assert not (tmp_path / "never").exists()
+    rec = RecorderNode(context=context, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "deep")), Parameter("depth", value=5)])
+    try:
+        assert rec.depth == 5 and rec.describe_parameter("depth").read_only
     finally:
         rec.destroy_node()
 
