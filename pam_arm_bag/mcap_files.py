@@ -31,7 +31,7 @@ from pam_arm_bag.errors import (
     one_line,
 )
 
-__all__ = ["PROFILE", "CHUNK_SIZE", "LIBRARY", "McapFile", "start_mcap", "finish_mcap",
+__all__ = ["CHUNK_SIZE", "LIBRARY", "McapFile", "start_mcap", "finish_mcap",
            "read_mcap", "complete_records", "split_files"]
 
 #: The MCAP profile of rosbag2 bags.

@@ -22,9 +22,8 @@ import yaml
 
 from pam_arm_common.qos import INFINITE, Qos
 
-__all__ = ["TopicInfo", "METADATA_VERSION", "ROSBAG2_RECORD", "qos_to_node", "qos_from_node",
-           "qos_to_yaml", "qos_from_yaml", "emit", "bag_metadata", "write_metadata_yaml",
-           "default_ros_distro"]
+__all__ = ["TopicInfo", "METADATA_VERSION", "ROSBAG2_RECORD", "qos_to_yaml", "qos_from_yaml",
+           "emit", "bag_metadata", "write_metadata_yaml", "default_ros_distro"]
 
 #: rosbag2 metadata version written (Jazzy).
 METADATA_VERSION = 9

@@ -48,7 +48,7 @@ from pam_arm_common.ros.messages import message_class, topic_class
 from pam_arm_common.ros.process import run
 from pam_arm_common.ros.qos import adapt_offer_to_recorded_offers
 
-__all__ = ["ReplayNode", "ReplayStats", "replayed_topics", "main", "parse_arguments"]
+__all__ = ["ReplayNode", "replayed_topics", "main"]
 
 #: Publisher history for replay (1 s at 1 kHz): a reliable publisher drops what a lagging
 #: subscriber has not acknowledged once its history is full, so keep plenty.

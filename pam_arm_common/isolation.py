@@ -13,7 +13,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["claim_domain", "isolated_environment"]
+__all__ = ["claim_domain"]
 
 # Fast DDS maps domain d to UDP ports 7400 + 250·d (+ offsets): ids up to 101 stay below
 # the Linux ephemeral range. 0 is the default every stranger uses, so it is left alone.

@@ -17,7 +17,8 @@ from typing import Any, Callable
 
 from rclpy.serialization import deserialize_message, serialize_message
 
-__all__ = ["wire_bytes", "canonical_bytes", "padding", "Template", "joint_state", "clock", "reference", "float64", "float64_array"]
+__all__ = ["wire_bytes", "canonical_bytes", "padding", "joint_state", "clock", "reference",
+           "float64", "float64_array"]
 
 _FORMATS = {"d": 8, "i": 4, "I": 4}
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Protocol
 
-__all__ = ["StaConditions", "sta_conditions", "AstaConditions", "asta_conditions"]
+__all__ = ["StaConditions", "sta_conditions", "asta_conditions"]
 
 
 class StaGains(Protocol):

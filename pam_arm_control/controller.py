@@ -19,8 +19,7 @@ from pam_arm_control.law import (
 from pam_arm_control.nonlinearities import saturation
 from pam_arm_sim.model import Model, preset
 
-__all__ = ["SlidingModeController", "make_controller", "make_differentiator", "gain_conditions",
-           "HANDOVER_FILTER"]
+__all__ = ["SlidingModeController", "make_controller", "gain_conditions"]
 
 #: Time constant [s] of the mean switching term handed to a new law (see
 #: ``SlidingModeController.switch``): long against the CSMC's one-step chattering, short

@@ -32,12 +32,6 @@ from pam_arm_common.schema import (
     spec,
     wait_for_parameter,
 )
-from pam_arm_control.conditions import (
-    AstaConditions,
-    StaConditions,
-    asta_conditions,
-    sta_conditions,
-)
 from pam_arm_control.nonlinearities import saturation, sign
 from pam_arm_sim.model import PRESETS
 
@@ -46,12 +40,7 @@ __all__ = [
     "Csmc",
     "SuperTwisting",
     "AdaptiveSuperTwisting",
-    "StaConditions",
-    "AstaConditions",
-    "asta_conditions",
-    "sta_conditions",
     "make_law",
-    "sign",
 ]
 
 

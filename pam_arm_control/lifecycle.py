@@ -24,7 +24,7 @@ from pam_arm_common.ros.internals import (
     lifecycle_transitions,
 )
 
-__all__ = ["ManagedNode", "PRIMARY_GOALS", "SUCCESS"]
+__all__ = ["ManagedNode", "PRIMARY_GOALS"]
 
 SUCCESS, ERROR = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.ERROR
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from pam_arm_common.diagnostics import ERROR, OK, WARN, Report
+from pam_arm_common.names import LOCKSTEP
 
 __all__ = ["LoopStatus", "LoopStatistics"]
 
@@ -31,7 +32,7 @@ class LoopStatus:
 
     @property
     def lockstep(self) -> bool:
-        return self.mode == "lockstep"
+        return self.mode == LOCKSTEP
 
 
 @dataclass

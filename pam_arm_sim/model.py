@@ -28,7 +28,6 @@ import numpy as np
 
 __all__ = [
     "ArmParameters",
-    "MuscleParameters",
     "Model",
     "BatchModel",
     "PRESETS",

@@ -36,6 +36,7 @@ from pam_arm_common.names import (
     DELTA_P,
     JOINT,
     JOINT_STATES,
+    LOCKSTEP,
     PLANT_NODE,
     PLANT_STATE,
     PLANT_STATE_FIELDS,
@@ -87,7 +88,7 @@ class PlantNode(Node):
         self._state_pub = self.create_publisher(topic_class(JOINT_STATES), JOINT_STATES, LOOP_QOS)
         self._truth_pub = self.create_publisher(topic_class(PLANT_STATE), PLANT_STATE, LOOP_QOS)
         self._clock_pub = self.create_publisher(topic_class(CLOCK), CLOCK, LOOP_QOS)
-        self._lockstep = cfg.mode == "lockstep"
+        self._lockstep = cfg.mode == LOCKSTEP
         command = topic_class(DELTA_P)
         self._command_sub = self.create_subscription(command, DELTA_P, self._on_delta_p, LOOP_QOS,
                                                      raw=True)
@@ -172,12 +173,10 @@ class PlantNode(Node):
         cfg = self.params.config
         self.get_logger().info("controller and reference found: running"
                                + (f" for {cfg.duration:g} s of sim time" if cfg.duration else ""))
-        if self._lockstep:
-            self._waiting_since = time.monotonic()
-            self._publish_state()
-        else:
-            self.pacer.start(time.monotonic_ns())
-            self._publish_state()
+        self._waiting_since = time.monotonic()  # lockstep: the wait for the first answer
+        self.pacer.start(time.monotonic_ns())  # realtime: step 0 is now
+        self._publish_state()
+        if not self._lockstep:
             # Not an executor timer: it wakes a period after its last call, so it drifts and
             # then bursts to catch up; a thread sleeping to each deadline publishes on time.
             self._pacing = threading.Thread(target=self._pace, name="pam_arm_sim realtime",
@@ -230,7 +229,8 @@ class PlantNode(Node):
 
     def _on_command(self, data: bytes) -> None:
         fast = self._command_wire.read(data)
-        value = fast[0] if fast is not None else deserialize_message(data, topic_class(DELTA_P)).data
+        value = (fast[0] if fast is not None
+                 else deserialize_message(data, topic_class(DELTA_P)).data)
         plant = self.plant
         good = plant.accepts(value)
         if good:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Pacer", "CATCH_UP", "LATE_NS"]
+__all__ = ["Pacer"]
 
 CATCH_UP = 100  #: steps; a wake-up later than this skips ahead instead of bursting
 LATE_NS = 1_000_000  #: a state published this long after its deadline is late [ns]

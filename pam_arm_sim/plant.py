@@ -27,8 +27,7 @@ from pam_arm_common.simtime import seconds
 from pam_arm_sim.model import PRESETS, TABLE_2, BatchModel, Model, preset, rk4_lag_step, rk4_step
 from pam_arm_sim.sensors import BatchSensors, Sensors
 
-__all__ = ["PlantConfig", "Plant", "BatchPlant", "PLAUSIBLE_DELTA_P", "STATE_BOUND",
-           "StateOutOfRange"]
+__all__ = ["PlantConfig", "Plant", "BatchPlant", "PLAUSIBLE_DELTA_P", "StateOutOfRange"]
 
 #: A |ΔP| above this [kPa] is taken for garbage (a unit slip, a broken link), not a command:
 #: it is refused like NaN. Real muscles work below 1000 kPa; the paper's runs stay below 1000.

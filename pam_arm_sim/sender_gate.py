@@ -7,12 +7,12 @@ with the gid of its publisher (:mod:`pam_arm_common.ros.sender`) and hands it to
 * **accept**: its publisher is a controller, a node that takes the plant's states;
 * **hold**: the graph does not show its publisher yet (discovery can lag a message by a few
   ms, and the controller's first answer after a restart must not be lost): it waits, for up
-  to ``hold`` seconds of wall time, and is decided again at the next look;
+  to ``hold`` seconds of wall time, and is decided again when the graph is next asked;
 * **refuse**: its publisher is shown and takes no states, so it is not the controller; or the
   graph has not shown it for ``hold`` seconds.
 
 Whether a publisher is not the controller is asked of the graph when its ΔP is there, never
-taken from an older look (a look between the controller's publisher and its subscription
+taken from an older answer (one given between the controller's publisher and its subscription
 coming on the graph would refuse its answers for ever), at most every ``refresh`` seconds
 while the same publishers wait. Controllers found are kept: a node seen taking no states may
 be a controller whose subscription is not on the graph yet.
@@ -26,8 +26,7 @@ from typing import Callable, Iterable, Mapping, Sequence
 
 from pam_arm_common.names import UNKNOWN_NODE
 
-__all__ = ["SenderGate", "Verdict", "Decision", "graph_senders", "NEVER_SHOWN", "HOLD",
-           "REFRESH"]
+__all__ = ["SenderGate", "Verdict", "Decision", "graph_senders", "NEVER_SHOWN"]
 
 #: s of wall time a ΔP waits for the graph to show its sender: discovery can lag a message by
 #: a few ms, and the controller's first answer after a restart must not be lost.
@@ -84,7 +83,7 @@ class SenderGate:
     refused: dict[str, int] = field(default_factory=dict)  #: sender → its ΔP refused
     #: The plant's subscription served by its executor only wakes it up (the ΔP are taken
     #: from the sender subscription): wake-ups, ΔP taken, and wake-ups that came before their
-    #: ΔP had reached the sender subscription (the watch timer takes it then).
+    #: ΔP had reached the sender subscription (the plant's periodic check takes it then).
     wakeups: int = 0
     taken: int = 0
     early_wakeups: int = 0

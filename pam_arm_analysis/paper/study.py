@@ -20,7 +20,8 @@ from pam_arm_analysis.formatting import Progress, quiet
 from pam_arm_analysis.loop.metrics import Metrics, StepResponse
 from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, Run, Scenario, simulate, simulate_batch
 from pam_arm_common.names import CONTROLLER_NODE, PAPER_LAWS, PLANT_NODE, run_name
-from pam_arm_control.law import StaConditions, SuperTwisting, sta_conditions
+from pam_arm_control.conditions import StaConditions, sta_conditions
+from pam_arm_control.law import SuperTwisting
 from pam_arm_sim.model import BatchModel, preset
 
 __all__ = ["study", "Study", "NAMES", "MONTE_CARLO_RUNS", "K2", "STA_BOUND", "paper_sta",

@@ -22,8 +22,8 @@ from rclpy.qos import (
 
 from pam_arm_common.qos import INFINITE, Qos
 
-__all__ = ["LOOP_QOS", "qos_from_profile", "profile_from_qos", "adapt_request_to_offers",
-           "adapt_offer_to_recorded_offers", "DEFAULT_DEPTH"]
+__all__ = ["LOOP_QOS", "qos_from_profile", "adapt_request_to_offers",
+           "adapt_offer_to_recorded_offers"]
 
 #: The 1 kHz loop topics (joint_states, reference, delta_p, controller_state, /clock):
 #: reliable, so lockstep never loses a step, and deep enough (1 s at 1 kHz) that a recorder

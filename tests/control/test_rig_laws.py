@@ -214,7 +214,7 @@ def test_bad_new_parameters_name_the_parameter_the_value_and_the_rule(build, mes
 def test_asta_conditions_by_hand_and_a_warning_for_mu_below_the_accuracy_of_s():
     import warnings
 
-    from pam_arm_control.law import asta_conditions
+    from pam_arm_control.conditions import asta_conditions
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")

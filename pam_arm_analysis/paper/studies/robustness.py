@@ -3,7 +3,7 @@ error over two parameters, the median and the worst draw of every cell. No ROS h
 
 * **STA gains**: λ (``sta.gain``) × W (``sta.integral_gain``), with eq. 30 as printed drawn
   on the map (the curve λ = λ_min(W) and the line W = Φ/Γm, from
-  :func:`pam_arm_control.law.sta_conditions`);
+  :func:`pam_arm_control.conditions.sta_conditions`);
 * **uncertainty × delay**: the plant's ``uncertainty`` × ``command_delay``, CSMC and STA;
 * **pressure lag × encoder**: ``pressure_time_constant`` × ``position_resolution``, both laws.
 
@@ -40,7 +40,8 @@ from pam_arm_analysis.sweeps.sweep import sweep
 from pam_arm_analysis.sweeps.sweep_map import Map, compute_map, heatmap
 from pam_arm_analysis.sweeps.sweep_spec import SweepSpec, parse
 from pam_arm_common.names import CONTROLLER_NODE, PAPER_LAWS, PLANT_NODE
-from pam_arm_control.law import SuperTwisting, sta_conditions
+from pam_arm_control.conditions import sta_conditions
+from pam_arm_control.law import SuperTwisting
 
 __all__ = ["Axis", "Definition", "MAPS", "METRIC", "DURATION", "SETTLE", "DRAWS", "SPREAD",
            "SEED", "LAW", "RobustnessMaps", "sweep_spec", "study", "eq30_lambda_min",
@@ -59,7 +60,7 @@ SPREAD = 0.05
 SEED = 0
 #: The grid key of the law, for the maps of both laws.
 LAW = f"{CONTROLLER_NODE}:law"
-#: Φ, Γm, ΓM of eq. 30: the paper's, as :func:`~pam_arm_control.law.sta_conditions` takes them.
+#: Φ, Γm, ΓM of eq. 30: the paper's, as :func:`~pam_arm_control.conditions.sta_conditions` takes them.
 EQ30_BOUNDS = {name: p.default for name, p in inspect.signature(sta_conditions).parameters.items()
                if name in ("phi", "gamma_min", "gamma_max")}
 #: W = Φ/Γm of eq. 30 with those bounds: W must exceed it.
