@@ -10,8 +10,9 @@ Anyone can publish on ``joint_states``, so no one message may change what follow
   pass, said nothing);
 * a state older than the newest (lockstep: the newest answered) is a new run when the plant's
   clock went back (checked then against the clock that went back), and refused otherwise;
-* realtime: a newer state makes an unanswered one moot; lockstep: every one waits, in stamp
-  order (a stray within the clock's tolerance takes its place among the plant's), at most
+* realtime: a newer state makes an unanswered one needless; lockstep: every one waits, in
+  stamp order (a stray state, one stamped between the plant's own stamps by some other
+  publisher, takes its place among the plant's when within the clock's tolerance), at most
   :data:`KEEP` of them.
 
 A state is answered with the reference stamped for it (lockstep) or the newest one not newer
@@ -32,7 +33,7 @@ from typing import Callable, NamedTuple
 from pam_arm_common.simtime import seconds
 from pam_arm_control.inputs import Refused
 
-__all__ = ["Inbox", "Taken", "Answer", "KEEP", "AHEAD_NS"]
+__all__ = ["Inbox", "Answer", "KEEP", "AHEAD_NS"]
 
 KEEP = 2000  #: states waiting, and references held for them (2 s at 1 kHz)
 AHEAD_NS = 100_000_000  #: the furthest a state may run ahead of the clock [ns]

@@ -41,15 +41,15 @@ def test_the_controller_s_delta_p_are_accepted_and_the_graph_asked_once():
 
 def test_a_node_that_takes_no_states_is_refused_named_and_counted_each_time():
     gate = SenderGate(states="/arm2/joint_states")
-    graph = Graph({CONTROLLER: ("/pam_arm_controller", True), OTHER: ("/intruder", False)})
+    graph = Graph({CONTROLLER: ("/pam_arm_controller", True), OTHER: ("/other_node", False)})
     decisions = gate.decide(0.0, [(b"a", OTHER), (b"1", CONTROLLER), (b"b", OTHER)], graph)
     assert verdicts(decisions) == [(Verdict.REFUSE, b"a"), (Verdict.ACCEPT, b"1"),
                                    (Verdict.REFUSE, b"b")]
     first, _, second = decisions
-    assert (first.sender, first.refused_so_far, second.refused_so_far) == ("/intruder", 1, 2)
+    assert (first.sender, first.refused_so_far, second.refused_so_far) == ("/other_node", 1, 2)
     assert first.reason == "it takes no /arm2/joint_states: not the controller"
     assert not first.never_shown
-    assert gate.refused == {"/intruder": 2}
+    assert gate.refused == {"/other_node": 2}
 
 
 def test_a_sender_not_shown_yet_is_held_then_accepted_once_the_graph_shows_a_controller():
@@ -67,7 +67,7 @@ def test_a_sender_not_shown_yet_is_held_then_accepted_once_the_graph_shows_a_con
 def test_a_new_sender_asks_the_graph_at_once():
     gate, graph = SenderGate(), Graph()
     gate.decide(0.0, [(b"1", LATE)], graph)
-    graph.shown[OTHER] = ("/intruder", False)
+    graph.shown[OTHER] = ("/other_node", False)
     decisions = gate.decide(0.001, [(b"a", OTHER)], graph)  # well within ``refresh``
     assert graph.asked == 2
     assert verdicts(decisions) == [(Verdict.HOLD, b"1"), (Verdict.REFUSE, b"a")]
@@ -98,7 +98,7 @@ def endpoint(node, gid=b"", namespace="/"):
 @pytest.mark.parametrize("readers, matched, shown", [
     # the controller reads the states: a controller; the other publisher does not: refused
     ([endpoint("pam_arm_controller")], 1,
-     {CONTROLLER: ("/pam_arm_controller", True), OTHER: ("/intruder", False)}),
+     {CONTROLLER: ("/pam_arm_controller", True), OTHER: ("/other_node", False)}),
     # a reader the graph shows without its node: only readers named are sure, others wait
     ([endpoint("pam_arm_controller"), endpoint(UNKNOWN_NODE)], 2,
      {CONTROLLER: ("/pam_arm_controller", True)}),
@@ -106,7 +106,7 @@ def endpoint(node, gid=b"", namespace="/"):
     ([endpoint("pam_arm_controller")], 2, {CONTROLLER: ("/pam_arm_controller", True)}),
 ])
 def test_graph_senders_tell_a_controller_only_when_the_graph_is_sure(readers, matched, shown):
-    publishers = [endpoint("pam_arm_controller", CONTROLLER), endpoint("intruder", OTHER),
+    publishers = [endpoint("pam_arm_controller", CONTROLLER), endpoint("other_node", OTHER),
                   endpoint(UNKNOWN_NODE, LATE)]
     assert graph_senders(readers, matched, publishers) == shown
 
