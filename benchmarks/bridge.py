@@ -40,7 +40,8 @@ from rclpy.node import Node  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from pam_arm import graph  # noqa: E402
-from pam_arm_common.ros import settle_garbage_collector, wall_timer  # noqa: E402
+from pam_arm_common.ros.clocks import wall_timer  # noqa: E402
+from pam_arm_common.ros.realtime import settle_garbage_collector  # noqa: E402
 
 STAMP_TOPIC = "bench_stamp"
 
@@ -164,7 +165,7 @@ def run(seconds: float, bridge: bool, client: bool) -> dict:
         while not plant.finished.done():
             ex.spin_until_future_complete(plant.finished, timeout_sec=1.0)
         wall = time.monotonic() - t0
-        out = {"late": plant.late / max(plant.plant.k, 1), "skipped": plant.skipped,
+        out = {"late": plant.pacer.late / max(plant.plant.k, 1), "skipped": plant.pacer.skipped,
                "graph_cpu": (_cpu(os.getpid()) - own0) / wall,
                "bridge_cpu": (_cpu(side[0].pid) - cpu0) / wall if side else float("nan")}
         if watcher is not None:
