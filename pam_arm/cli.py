@@ -17,145 +17,27 @@
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
 from pathlib import Path
 
-import yaml
+from pam_arm.commands import (
+    cmd_bag,
+    cmd_demo,
+    cmd_lifecycle,
+    cmd_param,
+    cmd_params,
+    cmd_replay,
+    cmd_report,
+    cmd_run,
+    cmd_simulate,
+    cmd_status,
+)
+from pam_arm.node_parameters import UsageError
+from pam_arm_common.names import LAWS, MODES, PROFILES
+from pam_arm_common.usage import Parser
 
-from pam_arm_common.names import CONTROLLER_NODE, LAWS, MODES, PLANT_NODE, PROFILES, REFERENCE_NODE
-
-__all__ = ["main"]
-
-
-def _node_values(pairs: list[str]) -> dict[str, dict]:
-    """``NODE:NAME=VALUE`` strings → {node: {name: value}} (values parsed as YAML)."""
-    out: dict[str, dict] = {}
-    for pair in pairs:
-        node, sep, rest = pair.partition(":")
-        name, eq, value = rest.partition("=")
-        if not (sep and eq and node and name):
-            raise SystemExit(f"error: --set {pair!r}: write NODE:NAME=VALUE, "
-                             "e.g. pam_arm_controller:sta.gain=3.0")
-        out.setdefault(node, {})[name] = yaml.safe_load(value)
-    return out
-
-
-def _run_parameters(args) -> dict[str, dict]:
-    """Per-node parameters from the options given (only those: a params file fills the rest)."""
-    params = _node_values(args.set or [])
-    plant = params.setdefault(PLANT_NODE, {})
-    controller = params.setdefault(CONTROLLER_NODE, {})
-    if args.mode:
-        plant["mode"] = args.mode
-    if args.duration is not None:
-        plant["duration"] = args.duration
-    if args.law:
-        controller["law"] = args.law
-    if args.reference:
-        params.setdefault(REFERENCE_NODE, {})["profile"] = args.reference
-    return params
-
-
-def cmd_run(args) -> int:
-    from pam_arm import graph
-
-    params = _run_parameters(args)
-    record = Path(args.record) if args.record else None
-    if args.processes:
-        cmds = graph.commands(params, args.namespace, record, args.params_file, args.live)
-        return graph.run_processes(cmds)
-    from pam_arm_common.ros import run
-
-    ros_args = ["--ros-args", "--params-file", str(args.params_file)] if args.params_file else None
-    return run(lambda context: graph.build(context, params, args.namespace, record, args.live),
-               ros_args)
-
-
-def cmd_param(args) -> int:
-    from pam_arm.param_client import param_command
-
-    return param_command(args.action, args.node, args.name, args.value, args.timeout)
-
-
-def cmd_lifecycle(args) -> int:
-    from pam_arm.lifecycle_client import lifecycle_command
-
-    return lifecycle_command(args.action, args.node, args.transition, args.timeout)
-
-
-def cmd_simulate(args) -> int:
-    from pam_arm_analysis.loop import metrics
-    from pam_arm_analysis.loop.simulate import Scenario, simulate
-
-    params = _run_parameters(args)
-    scenario = Scenario().with_parameters(params.get(PLANT_NODE), params.get(REFERENCE_NODE),
-                                          params.get(CONTROLLER_NODE))
-    if scenario.plant.duration == 0:
-        scenario = scenario.with_parameters({"duration": 100.0 if scenario.reference.profile == "sines" else 60.0})
-    run = simulate(scenario)
-    print(json.dumps(metrics.compute(run).to_dict(), indent=2))
-    return 0
-
-
-def cmd_demo(args) -> int:
-    from pam_arm.demo import demo
-
-    return demo(Path(args.output), processes=args.processes)
-
-
-def cmd_report(args) -> int:
-    from pam_arm_analysis.paper.report import reproduce
-    from pam_arm_analysis.loop.runs import read_run
-
-    runs = {Path(b).name: read_run(Path(b)) for b in args.bags}
-    out = reproduce(Path(args.output), runs=runs, progress=print)
-    print(f"report: {out}")
-    return 0
-
-
-def cmd_status(args) -> int:
-    from pam_arm.status import status_command
-
-    return status_command(args.listen)
-
-
-def cmd_params(args) -> int:
-    from pam_arm import scenario_files
-
-    if args.name is None:
-        print("\n".join(str(scenario_files.path(n)) for n in scenario_files.NAMES))
-        return 0
-    try:
-        print(scenario_files.path(args.name))
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-def cmd_bag(args) -> int:
-    from pam_arm_bag import BagError, info, reindex
-
-    try:
-        if args.action == "info":
-            print(info(Path(args.path)))
-        else:
-            print(reindex(Path(args.path)))
-    except BagError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    return 0
-
-
-def cmd_replay(args) -> int:
-    if args.live:  # no graph: a Foxglove server with a playback bar
-        from pam_arm_live.replay import main as serve
-
-        return serve(args.options)
-    from pam_arm_bag.replay import main as replay
-
-    return replay(args.options)
+__all__ = ["main", "parser"]
 
 
 def cmd_sweep(args) -> int:
@@ -229,13 +111,97 @@ def _engine_options(p: argparse.ArgumentParser) -> None:
                        help="run on a Dask LocalCluster of N workers")
 
 
-def _graph_options(p: argparse.ArgumentParser) -> None:
+def _graph_options(p: argparse.ArgumentParser, offline: bool = False) -> None:
     p.add_argument("--law", choices=LAWS, help="controller law")
     p.add_argument("--reference", choices=PROFILES, help="reference profile")
-    p.add_argument("--duration", type=float, help="sim time to run [s]; 0 = run on")
-    p.add_argument("--mode", choices=MODES, help="the plant's time mode (the other nodes follow it)")
+    if offline:
+        p.add_argument("--duration", type=float, help="sim time to run [s] (default: the "
+                       "paper's for the profile, 100 s of sines or 60 s of steps)")
+    else:
+        p.add_argument("--duration", type=float, help="sim time to run [s]; 0 = run on")
+        p.add_argument("--mode", choices=MODES,
+                       help="the plant's time mode (the other nodes follow it)")
     p.add_argument("--set", "-s", action="append", metavar="NODE:NAME=VALUE",
                    help="any parameter, e.g. pam_arm_controller:sta.gain=3.0 (repeatable)")
+
+
+def _run_parser(sub) -> None:
+    p = sub.add_parser("run", help="run the graph (plant, reference, controller)")
+    _graph_options(p)
+    p.add_argument("--processes", action="store_true",
+                   help="one process per node over DDS (default: all in this process)")
+    p.add_argument("--record", metavar="BAG", help="also record the run into this bag folder")
+    p.add_argument("--params-file", type=Path, help="a ROS parameters YAML file for the nodes "
+                   "(the options above win over it)")
+    p.add_argument("--namespace", help="run the graph in this namespace, e.g. /arm2")
+    p.add_argument("--live", action="store_true",
+                   help="also start the Foxglove bridge (ws://127.0.0.1:8765; set "
+                        "pam_arm_bridge:port=... to change)")
+    p.set_defaults(func=cmd_run)
+
+
+def _status_parser(sub) -> None:
+    p = sub.add_parser("status", help="every node's /diagnostics, once")
+    p.add_argument("--listen", type=float, default=2.5, help="listen this long [s]")
+    p.set_defaults(func=cmd_status)
+
+
+def _client_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("node", help="node name, e.g. pam_arm_controller or /arm2/pam_arm_controller")
+
+
+def _param_parser(sub) -> None:
+    p = sub.add_parser("param", help="list, get, set, describe or dump a running node's "
+                                     "parameters")
+    p.add_argument("action", choices=("list", "get", "set", "describe", "dump"))
+    _client_options(p)
+    p.add_argument("name", nargs="?", help="parameter name")
+    p.add_argument("value", nargs="?", help="value to set, as YAML (2.0, sta, [0.1, 0.2])")
+    p.add_argument("--timeout", type=float, default=5.0, help="wait for the node this long [s]")
+    p.set_defaults(func=cmd_param)
+
+
+def _lifecycle_parser(sub) -> None:
+    p = sub.add_parser("lifecycle", help="get, list or change a managed node's lifecycle state")
+    p.add_argument("action", choices=("get", "list", "set"))
+    _client_options(p)
+    p.add_argument("transition", nargs="?",
+                   help="for set: configure, activate, deactivate, cleanup or shutdown")
+    p.add_argument("--timeout", type=float, default=5.0, help="wait for the node this long [s]")
+    p.set_defaults(func=cmd_lifecycle)
+
+
+def _simulate_parser(sub) -> None:
+    p = sub.add_parser("simulate", help="one run offline (no ROS), metrics as JSON")
+    _graph_options(p, offline=True)
+    p.set_defaults(func=cmd_simulate)
+
+
+def _demo_parser(sub) -> None:
+    p = sub.add_parser("demo", help="the paper's four runs through the graph, bags and report")
+    p.add_argument("--output", default="bags", help="folder for the bags and the report")
+    p.add_argument("--processes", action="store_true", help="run the nodes as processes")
+    p.set_defaults(func=cmd_demo)
+
+
+def _report_parser(sub) -> None:
+    p = sub.add_parser("report", help="the report (metrics, claims, figures) from bags")
+    p.add_argument("bags", nargs="+", help="bag folders of pam-arm runs")
+    p.add_argument("--output", default="report", help="report folder")
+    p.set_defaults(func=cmd_report)
+
+
+def _params_parser(sub) -> None:
+    p = sub.add_parser("params", help="path of a ready-made parameter file of the paper's runs")
+    p.add_argument("name", nargs="?", help="csmc_sines, sta_sines, csmc_steps or sta_steps")
+    p.set_defaults(func=cmd_params)
+
+
+def _bag_parser(sub) -> None:
+    p = sub.add_parser("bag", help="inspect or repair a bag")
+    p.add_argument("action", choices=("info", "reindex"))
+    p.add_argument("path", help="bag folder or .mcap file")
+    p.set_defaults(func=cmd_bag)
 
 
 def _replay_parser(sub) -> None:
@@ -248,67 +214,7 @@ def _replay_parser(sub) -> None:
     p.set_defaults(func=cmd_replay)
 
 
-def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="pam-arm", description=__doc__,
-                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = top.add_subparsers(dest="command", required=True)
-
-    p = sub.add_parser("run", help="run the graph (plant, reference, controller)")
-    _graph_options(p)
-    p.add_argument("--processes", action="store_true",
-                   help="one process per node over DDS (default: all in this process)")
-    p.add_argument("--record", metavar="BAG", help="also record the run into this bag folder")
-    p.add_argument("--params-file", type=Path, help="a ROS parameters YAML file for the nodes")
-    p.add_argument("--namespace", help="run the graph in this namespace, e.g. /arm2")
-    p.add_argument("--live", action="store_true",
-                   help="also start the Foxglove bridge (ws://127.0.0.1:8765; set "
-                        "pam_arm_bridge:port=... to change)")
-    p.set_defaults(func=cmd_run)
-
-    p = sub.add_parser("status", help="every node's /diagnostics, once")
-    p.add_argument("--listen", type=float, default=2.5, help="listen this long [s]")
-    p.set_defaults(func=cmd_status)
-
-    p = sub.add_parser("param", help="list, get, set or describe a running node's parameters")
-    p.add_argument("action", choices=("list", "get", "set", "describe", "dump"))
-    p.add_argument("node", help="node name, e.g. pam_arm_controller or /arm2/pam_arm_controller")
-    p.add_argument("name", nargs="?", help="parameter name")
-    p.add_argument("value", nargs="?", help="value to set, as YAML (2.0, sta, [0.1, 0.2])")
-    p.add_argument("--timeout", type=float, default=5.0, help="wait for the node this long [s]")
-    p.set_defaults(func=cmd_param)
-
-    p = sub.add_parser("lifecycle", help="get, list or change a managed node's lifecycle state")
-    p.add_argument("action", choices=("get", "list", "set"))
-    p.add_argument("node", help="node name, e.g. pam_arm_controller or /arm2/pam_arm_controller")
-    p.add_argument("transition", nargs="?",
-                   help="for set: configure, activate, deactivate, cleanup or shutdown")
-    p.add_argument("--timeout", type=float, default=5.0, help="wait for the node this long [s]")
-    p.set_defaults(func=cmd_lifecycle)
-
-    p = sub.add_parser("simulate", help="one run offline (no ROS), metrics as JSON")
-    _graph_options(p)
-    p.set_defaults(func=cmd_simulate, mode=None)
-
-    p = sub.add_parser("demo", help="the paper's four runs through the graph, bags and report")
-    p.add_argument("--output", default="bags", help="folder for the bags and the report")
-    p.add_argument("--processes", action="store_true", help="run the nodes as processes")
-    p.set_defaults(func=cmd_demo)
-
-    p = sub.add_parser("report", help="the report (metrics, claims, figures) from bags")
-    p.add_argument("bags", nargs="+", help="bag folders of pam-arm runs")
-    p.add_argument("--output", default="report", help="report folder")
-    p.set_defaults(func=cmd_report)
-
-    p = sub.add_parser("params", help="path of a ready-made parameter file of the paper's runs")
-    p.add_argument("name", nargs="?", help="csmc_sines, sta_sines, csmc_steps or sta_steps")
-    p.set_defaults(func=cmd_params)
-
-    p = sub.add_parser("bag", help="inspect or repair a bag")
-    p.add_argument("action", choices=("info", "reindex"))
-    p.add_argument("path", help="bag folder or .mcap file")
-    p.set_defaults(func=cmd_bag)
-
-    _replay_parser(sub)
+def _sweep_parser(sub) -> None:
     p = sub.add_parser("sweep", help="offline runs over a grid of parameters (processes or Dask)")
     p.add_argument("spec", help="sweep spec (YAML): scenario, base, grid, draws, spread, seed")
     p.add_argument("--output", "-o", required=True,
@@ -321,6 +227,8 @@ def parser() -> argparse.ArgumentParser:
                         "cell, DIR/maps/*.png and *.csv (repeatable)")
     p.set_defaults(func=cmd_sweep)
 
+
+def _tune_parser(sub) -> None:
     p = sub.add_parser("tune", help="tune the controller's gains over Monte Carlo draws "
                                     "(differential evolution on processes or Dask)")
     p.add_argument("spec", help="tune spec (YAML): scenario, base, tune (bounds), draws, "
@@ -330,12 +238,45 @@ def parser() -> argparse.ArgumentParser:
                         "tune.md")
     _engine_options(p)
     p.set_defaults(func=cmd_tune)
+
+
+#: The subcommands, in the order of ``pam-arm --help``.
+SUBCOMMANDS = (_run_parser, _status_parser, _param_parser, _lifecycle_parser, _simulate_parser,
+               _demo_parser, _report_parser, _params_parser, _bag_parser, _replay_parser,
+               _sweep_parser, _tune_parser)
+
+
+def parser() -> argparse.ArgumentParser:
+    top = Parser(prog="pam-arm", description=__doc__,
+                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = top.add_subparsers(dest="command", required=True)
+    for add in SUBCOMMANDS:
+        add(sub)
     return top
+
+
+def _mistake(exc: BaseException) -> str | None:
+    """The one line of a mistake in what was typed (None for anything else)."""
+    from pam_arm_bag import BagError
+
+    if isinstance(exc, (UsageError, BagError)):
+        return str(exc)
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except BrokenPipeError:  # the reader went away (| head): stop quietly, as cat does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except Exception as exc:
+        line = _mistake(exc)
+        if line is None:
+            raise
+        print(f"error: {line}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+import traceback
 
 from rclpy.node import Node
 from rclpy.task import Future
@@ -65,5 +66,20 @@ class ClientNode(Node):
         self.finished.set_result(code)
 
     def _then(self, future: Future, handle) -> None:
-        """Call ``handle(answer)`` when ``future`` completes, unless the client has finished."""
-        future.add_done_callback(lambda f: self.finished.done() or handle(f.result()))
+        """Call ``handle(answer)`` when ``future`` completes, unless the client has finished.
+
+        ``handle`` runs as a task of the executor, and rclpy 7.1.6's EventsExecutor crashes
+        the process (a segmentation fault, no Python traceback) on an exception raised in a
+        task: whatever ``handle`` raises is printed here and ends the command with code 1.
+        """
+
+        def done(f: Future) -> None:
+            if self.finished.done():
+                return
+            try:
+                handle(f.result())
+            except Exception:  # a bug of this client: shown as one, not a crash
+                traceback.print_exc()
+                self._finish(1)
+
+        future.add_done_callback(done)

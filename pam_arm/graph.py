@@ -9,10 +9,10 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import rclpy
-import yaml
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -24,6 +24,7 @@ from pam_arm_common.names import (
     RECORDER_NODE,
     REFERENCE_NODE,
 )
+from pam_arm_common.param_text import value_text
 
 __all__ = ["NODES", "build", "commands", "run_processes", "stop_processes", "ros_arguments"]
 
@@ -97,13 +98,7 @@ def _namespace_arguments(namespace: str | None) -> list[str] | None:
 
 def ros_arguments(values: dict) -> list[str]:
     """``-p name:=value`` arguments, values written as YAML as ``--ros-args`` reads them."""
-    args = []
-    for name, value in values.items():
-        text = yaml.safe_dump(list(value) if isinstance(value, tuple) else value,
-                              default_flow_style=True).strip()
-        text = text.removesuffix("\n...").removesuffix("...").strip()
-        args += ["-p", f"{name}:={text}"]
-    return args
+    return [arg for name, value in values.items() for arg in ("-p", f"{name}:={value_text(value)}")]
 
 
 def commands(parameters: dict[str, dict], namespace: str | None = None,
@@ -119,18 +114,24 @@ def commands(parameters: dict[str, dict], namespace: str | None = None,
         values = dict(parameters.get(name, {}))
         if name == RECORDER_NODE:
             values = {"output": str(record), **values}
-        args = [sys.executable, "-m", NODES[name], "--ros-args", *ros_arguments(values)]
+        args = [sys.executable, "-m", NODES[name], "--ros-args"]
+        if params_file is not None:  # first: rcl lets the later -p win, as one process does
+            args += ["--params-file", str(params_file)]
+        args += ros_arguments(values)
         if namespace:
             args += _namespace_arguments(namespace)[1:]
-        if params_file is not None:
-            args += ["--params-file", str(params_file)]
         out.append(args)
     return out
 
 
 def run_processes(cmds: list[list[str]], timeout: float | None = None) -> int:
     """Start one process per command; when the plant (the last) exits, or on Ctrl-C or
-    SIGTERM, stop the others with SIGINT (then harder) and return the plant's exit code."""
+    SIGTERM, stop the others with SIGINT (then harder) and return the plant's exit code.
+
+    A node that exits on its own with an error (it could not start: a bag that exists, a bad
+    parameter) ends the run: the others are stopped and its exit code is returned (it has
+    said why). One killed from outside (a negative code) is a fault the graph rides out.
+    """
     procs: list[subprocess.Popen] = []
     stopping = []
 
@@ -149,16 +150,33 @@ def run_processes(cmds: list[list[str]], timeout: float | None = None) -> int:
             procs.append(subprocess.Popen(c))
         if stopping:  # came during the plant's start, before on_signal could pass it on
             procs[-1].send_signal(signal.SIGINT)
-        try:
-            code = procs[-1].wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            procs[-1].send_signal(signal.SIGINT)
-            code = procs[-1].wait(timeout=10)
+        return _wait(procs, timeout)
     finally:
         stop_processes(procs)
         for s, handler in previous.items():
             signal.signal(s, handler)
-    return code
+
+
+def _failed(procs: list[subprocess.Popen]) -> subprocess.Popen | None:
+    """The first node besides the plant that has exited with an error of its own."""
+    return next((p for p in procs[:-1] if (p.poll() or 0) > 0), None)
+
+
+def _wait(procs: list[subprocess.Popen], timeout: float | None, poll: float = 0.2) -> int:
+    """The exit code of the run: the plant's, or that of a node that failed before it."""
+    plant = procs[-1]
+    deadline = None if timeout is None else time.monotonic() + timeout
+    while True:
+        try:
+            return plant.wait(timeout=poll)
+        except subprocess.TimeoutExpired:
+            pass
+        failed = _failed(procs)
+        if failed is not None:
+            return failed.returncode
+        if deadline is not None and time.monotonic() > deadline:
+            plant.send_signal(signal.SIGINT)
+            return plant.wait(timeout=10)
 
 
 def stop_processes(procs: list[subprocess.Popen], sig: int = signal.SIGINT,

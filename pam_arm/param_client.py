@@ -2,7 +2,10 @@
 services, so it works on any ROS 2 node and interoperates with ``ros2 param``.
 
 The client is a node like the others (:class:`pam_arm.client_node.ClientNode`): it asks,
-prints the answer, and finishes with the command's exit code.
+prints the answer, and finishes with the command's exit code: 0 done; 1 the node was not
+found or did not answer; 2 a mistake in what was typed (a parameter the node does not have,
+a value it refuses), said in one ``error:`` line. A name is looked up among the node's
+before it is asked for: the standard services answer an unknown name with an empty list.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 from pam_arm.client_node import ClientNode
+from pam_arm.node_parameters import closest
+from pam_arm_common.param_text import parse, value_text
 from pam_arm_common.ros import run
 
 __all__ = ["ParamClientNode", "param_command"]
@@ -25,13 +30,9 @@ _TYPE_NAMES = {v: k.removeprefix("PARAMETER_").lower()
                for k, v in vars(ParameterType).items() if k.startswith("PARAMETER_")}
 
 
-def _value_text(value) -> str:
-    return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
-
-
 class ParamClientNode(ClientNode):
     """Runs one ``pam-arm param`` action against node ``remote``, then completes
-    ``finished``; ``exit_code`` is then 0, or 1 (not found, refused, no answer)."""
+    ``finished``; ``exit_code`` is then that of the module docstring."""
 
     awaited = "parameter services"
 
@@ -45,15 +46,19 @@ class ParamClientNode(ClientNode):
         return self._client.services_are_ready()
 
     def _ask(self) -> None:
+        self._then(self._client.list_parameters([], 0), self._listed)
+
+    def _named(self, names: list[str]) -> None:
         client, name = self._client, self._name
-        if self._action in ("list", "dump"):
-            self._then(client.list_parameters([], 0), self._listed)
-        elif self._action == "get":
+        if name not in names:
+            return self._finish(2, f"error: node {self._remote} has no parameter {name}; "
+                                f"{closest(name, names)}")
+        if self._action == "get":
             self._then(client.get_parameters([name]), self._got)
         elif self._action == "describe":
             self._then(client.describe_parameters([name]), self._described)
         else:
-            parameter = Parameter(name, value=yaml.safe_load(self._value))
+            parameter = Parameter(name, value=parse(self._value))
             self._then(client.set_parameters([parameter]),
                        lambda answer: self._was_set(answer, parameter))
 
@@ -61,22 +66,31 @@ class ParamClientNode(ClientNode):
         names = sorted(answer.result.names)
         if self._action == "list":
             return self._finish(0, "\n".join(names))
-        self._then(self._client.get_parameters(names), lambda got: self._dumped(names, got))
+        if self._action != "dump":
+            return self._named(names)
+        # One name a request: the service answers a request naming one parameter declared
+        # without a value (an empty wait_for) with no values at all.
+        got: dict[str, object] = {}
+        for name in names:
+            self._then(self._client.get_parameters([name]),
+                       lambda answer, name=name: self._dumped(names, got, name, answer))
 
-    def _dumped(self, names: list[str], answer) -> None:
-        params = {n: parameter_value_to_python(v) for n, v in zip(names, answer.values)}
+    def _dumped(self, names: list[str], got: dict, name: str, answer) -> None:
+        got[name] = [parameter_value_to_python(v) for v in answer.values]
+        if len(got) < len(names):
+            return
+        params = {n: got[n][0] for n in names if got[n]}  # those with a value
         text = yaml.safe_dump({self._remote.lstrip("/"): {"ros__parameters": params}},
                               sort_keys=False)
         self._finish(0, text.rstrip("\n"))
 
     def _got(self, answer) -> None:
-        value = answer.values[0]
-        if value.type == ParameterType.PARAMETER_NOT_SET:
-            return self._finish(1, f"error: node {self._remote} has no parameter {self._name}")
-        self._finish(0, _value_text(parameter_value_to_python(value)))
+        if not answer.values:  # declared without a value (an empty wait_for)
+            return self._finish(0, f"{self._name} is not set")
+        self._finish(0, value_text(parameter_value_to_python(answer.values[0])))
 
     def _described(self, answer) -> None:
-        d = answer.descriptors[0]
+        (d,) = answer.descriptors
         lines = [f"{self._name}: {_TYPE_NAMES.get(d.type, d.type)}", f"  {d.description}"]
         if d.additional_constraints:
             lines.append(f"  constraints: {d.additional_constraints}")
@@ -86,10 +100,12 @@ class ParamClientNode(ClientNode):
         self._finish(0, "\n".join(lines))
 
     def _was_set(self, answer, parameter: Parameter) -> None:
-        result = answer.results[0]
+        (result,) = answer.results
         if not result.successful:
-            return self._finish(1, f"refused: {result.reason}")
-        self._finish(0, f"set {self._name} = {_value_text(parameter.value)}")
+            return self._finish(2, f"error: node {self._remote} refused {self._name} = "
+                                f"{value_text(parameter.value)}: {result.reason}; the old "
+                                "value is kept")
+        self._finish(0, f"set {self._name} = {value_text(parameter.value)}")
 
 
 def param_command(action: str, remote: str, name: str | None, value: str | None,
@@ -101,6 +117,13 @@ def param_command(action: str, remote: str, name: str | None, value: str | None,
     if action == "set" and value is None:
         print("error: param set needs a value", file=sys.stderr)
         return 2
+    if action == "set":
+        try:
+            Parameter(name, value=parse(value))
+        except (yaml.YAMLError, TypeError) as exc:
+            print(f"error: param set {name} {value!r}: not a parameter value "
+                  f"({' '.join(str(exc).split())})", file=sys.stderr)
+            return 2
     def build(context):
         return [ParamClientNode(action, remote, name, value, timeout, context=context)]
 

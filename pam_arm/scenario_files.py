@@ -13,10 +13,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
-
 from pam_arm_analysis.loop.simulate import PAPER_SCENARIOS, Scenario
 from pam_arm_common.names import PLANT_NODE
+from pam_arm_common.param_text import value_text
 
 __all__ = ["FOLDER", "NAMES", "path", "render", "write_all"]
 
@@ -34,9 +33,7 @@ def render(scenario: Scenario) -> str:
             values = {**values, "use_sim_time": True}
         lines += [f"{node}:", "  ros__parameters:"]
         for name, value in values.items():
-            text = yaml.safe_dump(list(value) if isinstance(value, tuple) else value,
-                                  default_flow_style=True).strip().removesuffix("...").strip()
-            lines.append(f"    {name}: {text}")
+            lines.append(f"    {name}: {value_text(value)}")
     return "\n".join(lines) + "\n"
 
 

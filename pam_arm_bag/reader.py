@@ -80,21 +80,21 @@ def _log_time(message: BagMessage) -> int:
     return message.log_time
 
 
-def _bag_files(path: Path) -> tuple[list[Path], dict | None]:
+def _bag_files(path: Path, metadata_yaml: bool = True) -> tuple[list[Path], dict | None]:
     """The MCAP files of a bag (a folder, with or without ``metadata.yaml``, or a ``.mcap``)
     in their order, and the ``rosbag2_bagfile_information`` of its ``metadata.yaml`` (None
-    without one)."""
+    without one, or when ``metadata_yaml`` is False: the files are then found by name)."""
     if not path.exists():
         raise BagNotFoundError(f"{path}: no such bag (file or folder)")
     if path.is_file():
         return [path], None
     meta = None
     yaml_path = path / "metadata.yaml"
-    if yaml_path.is_file():
+    if metadata_yaml and yaml_path.is_file():
         try:
             meta = (yaml.safe_load(yaml_path.read_text(encoding="utf-8")) or {}).get(
                 "rosbag2_bagfile_information")
-        except (yaml.YAMLError, AttributeError) as exc:
+        except (yaml.YAMLError, AttributeError, UnicodeDecodeError) as exc:
             raise CorruptBagError(f"{yaml_path}: not rosbag2 metadata ({one_line(exc)})")
         if not isinstance(meta, dict):
             raise CorruptBagError(f"{yaml_path}: no rosbag2_bagfile_information in it")
@@ -120,13 +120,15 @@ class BagReader:
 
     Raises a :class:`BagError` subclass at construction if the bag cannot be read (missing,
     empty, not MCAP, wrong profile, truncated: see :func:`pam_arm_bag.reindex.reindex`). With
-    ``allow_truncated=True`` a cut-off file is read up to its last complete chunk. Usable as a
-    context manager; :meth:`messages` is a generator.
+    ``allow_truncated=True`` a cut-off file is read up to its last complete chunk; with
+    ``metadata_yaml=False`` a folder's ``metadata.yaml`` is not read (reindex rewrites it).
+    Usable as a context manager; :meth:`messages` is a generator.
     """
 
-    def __init__(self, path: str | os.PathLike, *, allow_truncated: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike, *, allow_truncated: bool = False,
+                 metadata_yaml: bool = True) -> None:
         self.path = Path(path)
-        self.files, self.metadata_yaml = _bag_files(self.path)
+        self.files, self.metadata_yaml = _bag_files(self.path, metadata_yaml)
         self._files = [read_mcap(p, allow_truncated) for p in self.files]
         self.topics: dict[str, TopicInfo] = {}
         for file in self._files:

@@ -55,6 +55,7 @@ from pam_arm_common.names import (
 )
 from pam_arm_common.diagnostics import WARN, Diagnostics, Report
 from pam_arm_common.ros import StartupError, run, use_sim_time_by_default
+from pam_arm_common.usage import answer_help
 
 __all__ = ["RecorderNode", "main", "GRAPH_TOPICS", "ALWAYS", "PARAMETER_EVENTS"]
 
@@ -341,6 +342,8 @@ class RecorderNode(Node):
 def main(args: list[str] | None = None) -> int:
     """``pam-arm-record [--ros-args -p output:=run1 -p topics:="[joint_states, delta_p]"]``;
     runs until SIGINT or SIGTERM, then closes the bag (:func:`pam_arm_common.ros.run`)."""
+    if answer_help("pam-arm-record", __doc__, args=args):  # its parameters are in __doc__
+        return 0
 
     def build(context) -> list[Node]:
         try:

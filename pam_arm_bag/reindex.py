@@ -84,7 +84,7 @@ def reindex(path: str | os.PathLike) -> ReindexResult:
         discarded += found.size - used
         rebuilt.append(file)
         kept.append(damaged)
-    with BagReader(path) as reader:
+    with BagReader(path, metadata_yaml=False) as reader:  # it may be what is broken
         # rosbag2's reindexer keeps the recording's own settings from its metadata record
         meta = reader.rosbag2_metadata()
         distro = meta.get("ros_distro") or reader.ros_distro or default_ros_distro()

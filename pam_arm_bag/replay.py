@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import sys
 import threading
 import time
@@ -46,6 +47,7 @@ from pam_arm_bag.reader import BagReader
 from pam_arm_common.endpoints import adapt_offer_to_recorded_offers, message_class
 from pam_arm_common.names import CLOCK, MODES, PLANT_NODE, REALTIME
 from pam_arm_common.ros import run, wall_timer
+from pam_arm_common.usage import Parser
 
 __all__ = ["ReplayNode", "ReplayStats", "replayed_topics", "main", "parse_arguments"]
 
@@ -274,7 +276,7 @@ class ReplayNode(Node):
 
 def parse_arguments(argv: list[str]) -> argparse.Namespace:
     """The replay's own options (``argv`` without the ``--ros-args`` part)."""
-    p = argparse.ArgumentParser(prog="pam-arm-replay", description=(
+    p = Parser(prog="pam-arm-replay", description=(
         "Publish a rosbag2 MCAP bag (folder or .mcap) with its original timing. ROS options "
         "after --ros-args (e.g. -r /joint_states:=/arm2/joint_states)."))
     p.add_argument("bag", help="bag folder or .mcap file")
@@ -296,10 +298,11 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
     opts = p.parse_args(argv)
     if not opts.rate > 0:
         p.error(f"--rate {opts.rate}: must be > 0")
-    if opts.start_offset < 0:
-        p.error(f"--start-offset {opts.start_offset}: must be >= 0")
-    if opts.clock < 0:
-        p.error(f"--clock {opts.clock}: must be >= 0")
+    for option, value in (("--start-offset", opts.start_offset), ("--clock", opts.clock),
+                          ("--delay", opts.delay),
+                          ("--wait-for-subscribers", opts.wait_for_subscribers)):
+        if not (math.isfinite(value) and value >= 0):
+            p.error(f"{option} {value}: must be a finite number >= 0")
     return opts
 
 
@@ -311,9 +314,12 @@ def main(args: list[str] | None = None) -> int:
     try:
         reader = BagReader(opts.bag)
         replayed_topics(reader, opts.topics)
+        if opts.start_offset and opts.start_offset * 1e9 > reader.duration:
+            raise ValueError(f"--start-offset {opts.start_offset:g}: past the end of the bag, "
+                             f"{reader.duration / 1e9:.3f} s long: nothing to play")
     except (BagError, ValueError) as exc:
-        print(f"pam-arm-replay: error: {exc}", file=sys.stderr)
-        return 1
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     # The bag is read ahead by a thread; hand the interpreter over often, so that the player
     # wakes on time rather than after the reader's 5 ms default time slice.
     sys.setswitchinterval(0.0005)

@@ -63,6 +63,7 @@ from pam_arm_common.ros import (
 )
 from pam_arm_common.sim_clock import SimClock
 from pam_arm_common.simtime import seconds
+from pam_arm_common.usage import answer_help
 from pam_arm_control.controller import SlidingModeController, gain_conditions, make_controller
 from pam_arm_control.inbox import Answer, Inbox
 from pam_arm_control.inputs import Refused, reference_values, state_values
@@ -352,6 +353,8 @@ class ControllerNode(ManagedNode):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``pam-arm-controller``."""
+    if answer_help("pam-arm-controller", __doc__, ControllerConfig, args):
+        return 0
     return run(lambda context: [ControllerNode(context=context)], args)
 
 

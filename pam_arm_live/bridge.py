@@ -54,6 +54,7 @@ from pam_arm_common.ros import (
     use_sim_time_by_default,
     wall_timer,
 )
+from pam_arm_common.usage import answer_help
 from pam_arm_live.config import BridgeConfig, rate_for
 from pam_arm_live.marker_msgs import arm_markers
 from pam_arm_live.parameters import ParameterMirror
@@ -288,6 +289,8 @@ class BridgeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``pam-arm-bridge``."""
+    if answer_help("pam-arm-bridge", __doc__, BridgeConfig, args):
+        return 0
     return run(lambda context: [BridgeNode(context=context)], args)
 
 

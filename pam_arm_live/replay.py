@@ -48,6 +48,7 @@ from pam_arm_bag.reader import BagMessage, BagReader
 from pam_arm_bag.replay import replayed_topics
 from pam_arm_common.msgdefs import message_definition
 from pam_arm_common.names import ARM_MARKERS, DELTA_P, JOINT_STATES, REFERENCE
+from pam_arm_common.usage import Parser
 from pam_arm_live.marker_msgs import arm_markers
 from pam_arm_live.playhead import Playhead
 
@@ -283,7 +284,7 @@ class BagServer:
 
 
 def parse_arguments(argv: list[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="pam-arm replay --live", description=(
+    p = Parser(prog="pam-arm replay --live", description=(
         "Serve a rosbag2 MCAP bag (folder or .mcap) to Foxglove over its WebSocket protocol, "
         "with play, pause, seek and speed from Foxglove's playback bar."))
     p.add_argument("bag", help="bag folder or .mcap file")
@@ -303,20 +304,20 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Serve the bag until SIGINT or SIGTERM; 1 for a bag that cannot be read (at the start or
-    while playing), 2 for a port that cannot be bound, each with one line."""
+    """Serve the bag until SIGINT or SIGTERM; 2 for a bag that cannot be read at the start or
+    a port that cannot be bound, 1 for a bag that fails while playing, each with one line."""
     opts = parse_arguments(list(sys.argv[1:] if argv is None else argv))
     try:
         reader = BagReader(opts.bag)
         replayed_topics(reader, opts.topics)
     except (BagError, ValueError) as exc:
-        print(f"pam-arm replay: error: {exc}", file=sys.stderr)
-        return 1
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
         player = BagServer(reader, host=opts.host, port=opts.port, speed=opts.rate,
                            max_rate=opts.max_rate, topics=opts.topics, paused=opts.start_paused)
     except RuntimeError as exc:  # the port is taken, the address is not this host's
-        print(f"pam-arm replay: error: cannot serve on {opts.host}:{opts.port}: "
+        print(f"error: cannot serve on {opts.host}:{opts.port}: "
               f"{str(exc).strip() or type(exc).__name__}", file=sys.stderr)
         return 2
     # Set before the start line: whoever reads it may interrupt at once.
@@ -334,7 +335,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         player.close()
     if player.failure is not None:  # as pam-arm-replay: a chunk that cannot be read ends it
-        print(f"pam-arm replay: error: {player.failure}", file=sys.stderr)
+        print(f"error: {player.failure}", file=sys.stderr)
         return 1
     return 0
 

@@ -27,6 +27,7 @@ from pam_arm_common.ros import (
 )
 from pam_arm_common.sim_clock import SimClock
 from pam_arm_common.simtime import ns_to_sec_nanosec, seconds
+from pam_arm_common.usage import answer_help
 from pam_arm_reference.trajectories import ReferenceConfig, make_reference
 
 __all__ = ["ReferenceNode", "main"]
@@ -89,6 +90,8 @@ class ReferenceNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``pam-arm-reference``."""
+    if answer_help("pam-arm-reference", __doc__, ReferenceConfig, args):
+        return 0
     return run(lambda context: [ReferenceNode(context=context)], args)
 
 

@@ -38,6 +38,7 @@ from pam_arm_common.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from pam_arm_common.ros import (LOOP_QOS, ConfigParameters, matched, node_key, process_threads,
                                 realtime_priority, run, wall_timer)
 from pam_arm_common.sender import SenderSubscription
+from pam_arm_common.usage import answer_help
 from pam_arm_sim.plant import PLAUSIBLE_DELTA_P, Plant, PlantConfig, StateOutOfRange
 
 __all__ = ["PlantNode", "main"]
@@ -488,6 +489,8 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``pam-arm-sim``."""
+    if answer_help("pam-arm-sim", __doc__, PlantConfig, args):
+        return 0
     return run(lambda context: [PlantNode(context=context)], args)
 
 

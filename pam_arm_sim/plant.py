@@ -39,6 +39,10 @@ PLAUSIBLE_DELTA_P = 1.0e4
 #: the model's polynomial terms overflow soon after. The plant stops there.
 STATE_BOUND = (1.0e3, 1.0e5)
 
+#: The longest sim time [s] a run can count: its clock is int64 nanoseconds (a ROS time, a
+#: bag's log time), so a ``duration`` or ``command_delay`` beyond it has no step count.
+MAX_SIM_TIME = (2**63 - 1) / 1e9
+
 
 class StateOutOfRange(ValueError):
     """The true state left :data:`STATE_BOUND`: the run cannot go on."""
@@ -71,9 +75,10 @@ class PlantConfig(Config):
     command_timeout: float = parameter(0.1, "no ΔP for this long [s] → safe state ΔP = 0 "
                                        "(realtime; in lockstep, how long to wait before saying so)",
                                        low=0.0, low_open=True)
-    duration: float = parameter(0.0, "stop after this much sim time [s]; 0 = run on", low=0.0)
+    duration: float = parameter(0.0, "stop after this much sim time [s]; 0 = run on", low=0.0,
+                                high=MAX_SIM_TIME)
     command_delay: float = parameter(0.0, "transport delay of ΔP [s], a whole number of steps",
-                                     low=0.0)
+                                     low=0.0, high=MAX_SIM_TIME)
     pressure_time_constant: float = parameter(
         0.0, "τ of the pressure lag dΔP_a/dt = (ΔP_c − ΔP_a)/τ [s]; 0 = none (the paper), else "
         "at least dt", low=0.0, read_only=True)
