@@ -40,6 +40,7 @@ import numpy as np
 import yaml
 
 from pam_arm_common.names import CONTROLLER_NODE, PLANT_NODE, PROFILES, REFERENCE_NODE
+from pam_arm_common.param_text import load as load_yaml
 from pam_arm_common.schema import from_parameters, specs, to_parameters
 from pam_arm_control.law import ControllerConfig
 from pam_arm_reference.trajectories import ReferenceConfig
@@ -325,7 +326,7 @@ def parse(raw) -> SweepSpec:
 def read(path: Path):
     """A spec file's YAML, not yet checked; SpecError if it cannot be read."""
     try:
-        return yaml.safe_load(Path(path).read_text())
+        return load_yaml(Path(path).read_text())  # 1e308 is a number, as users write it
     except (OSError, yaml.YAMLError) as exc:
         raise SpecError(f"spec: cannot read {path}: {exc}") from None
 
