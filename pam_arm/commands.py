@@ -101,6 +101,8 @@ def _strict(value):
     """``value`` with every NaN or infinity as None: JSON has no NaN (``null`` it is)."""
     if isinstance(value, dict):
         return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value

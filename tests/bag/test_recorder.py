@@ -317,9 +317,9 @@ def test_replay_of_a_bad_file_is_one_line_and_a_failure(
     procs = {name: run_replay(processes, [str(path)]) for name, path in cases.items()}
     for name, proc in procs.items():
         out, err = proc.communicate(timeout=60)
-        assert proc.returncode == 1, (name, err)
+        assert proc.returncode == 2, (name, err)
         lines = err.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("pam-arm-replay: error: "), (name, err)
+        assert len(lines) == 1 and lines[0].startswith("error: "), (name, err)
 
 
 @pytest.mark.subprocess

@@ -33,7 +33,7 @@ def test_param_command_on_a_running_graph_and_ctrl_c_ends_it_cleanly(processes):
     assert _param("get", "pam_arm_controller", "law").stdout.strip() == "sta"
 
     refused = _param("set", "pam_arm_controller", "sta.exponent", "0.9")
-    assert refused.returncode == 1 and "sta.exponent" in refused.stderr
+    assert refused.returncode == 2 and "sta.exponent" in refused.stderr
     assert _param("get", "pam_arm_controller", "sta.exponent").stdout.strip() == "0.5"
 
     # An integer is taken for a double, as users type it.

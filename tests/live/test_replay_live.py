@@ -187,6 +187,5 @@ def test_a_missing_bag_is_one_line(live, program):
     # Without --live, pam-arm replay is pam-arm-replay: the bag onto the graph.
     out = subprocess.run([sys.executable, "-m", "pam_arm.cli", "replay", *live, "no/such/bag"],
                          capture_output=True, text=True, timeout=60)
-    assert out.returncode == 1
-    assert out.stderr.strip().splitlines() == [
-        f"{program}: error: no/such/bag: no such bag (file or folder)"]
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == ["error: no/such/bag: no such bag (file or folder)"]
