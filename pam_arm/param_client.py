@@ -68,18 +68,16 @@ class ParamClientNode(ClientNode):
             return self._finish(0, "\n".join(names))
         if self._action != "dump":
             return self._named(names)
-        # One name a request: the service answers a request naming one parameter declared
-        # without a value (an empty wait_for) with no values at all.
-        got: dict[str, object] = {}
-        for name in names:
-            self._then(self._client.get_parameters([name]),
-                       lambda answer, name=name: self._dumped(names, got, name, answer))
+        # The service answers a request naming one parameter declared without a value (an
+        # empty wait_for) with no values at all: ask for those that have one.
+        self._then(self._client.get_parameter_types(names), lambda typed: self._typed(names, typed))
 
-    def _dumped(self, names: list[str], got: dict, name: str, answer) -> None:
-        got[name] = [parameter_value_to_python(v) for v in answer.values]
-        if len(got) < len(names):
-            return
-        params = {n: got[n][0] for n in names if got[n]}  # those with a value
+    def _typed(self, names: list[str], answer) -> None:
+        names = [n for n, t in zip(names, answer.types) if t != ParameterType.PARAMETER_NOT_SET]
+        self._then(self._client.get_parameters(names), lambda got: self._dumped(names, got))
+
+    def _dumped(self, names: list[str], answer) -> None:
+        params = {n: parameter_value_to_python(v) for n, v in zip(names, answer.values)}
         text = yaml.safe_dump({self._remote.lstrip("/"): {"ros__parameters": params}},
                               sort_keys=False)
         self._finish(0, text.rstrip("\n"))
