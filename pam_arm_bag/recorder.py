@@ -53,6 +53,7 @@ from pam_arm_common.ros.parameters import ConfigParameters, use_sim_time_by_defa
 from pam_arm_common.ros.process import StartupError, run
 from pam_arm_common.ros.qos import adapt_request_to_offers, qos_from_profile
 from pam_arm_common.schema import Config, parameter
+from pam_arm_common.usage import answer_help
 
 __all__ = ["RecorderNode", "RecorderConfig", "main"]
 
@@ -330,6 +331,8 @@ class RecorderNode(Node):
 def main(args: list[str] | None = None) -> int:
     """``pam-arm-record [--ros-args -p output:=run1 -p topics:="[joint_states, delta_p]"]``;
     runs until SIGINT or SIGTERM, then closes the bag (:func:`pam_arm_common.ros.process.run`)."""
+    if answer_help("pam-arm-record", __doc__, args=args):  # its parameters are in __doc__
+        return 0
 
     def build(context) -> list[Node]:
         try:

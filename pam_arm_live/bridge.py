@@ -52,6 +52,7 @@ from pam_arm_common.ros.messages import message_class
 from pam_arm_common.ros.parameters import ConfigParameters, use_sim_time_by_default
 from pam_arm_common.ros.process import StartupError, run
 from pam_arm_common.ros.qos import adapt_request_to_offers, qos_from_profile
+from pam_arm_common.usage import answer_help
 from pam_arm_live.config import BridgeConfig, rate_for
 from pam_arm_live.marker_msgs import arm_markers
 from pam_arm_live.parameters import ParameterMirror
@@ -286,6 +287,8 @@ class BridgeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``pam-arm-bridge``."""
+    if answer_help("pam-arm-bridge", __doc__, BridgeConfig, args):
+        return 0
     return run(lambda context: [BridgeNode(context=context)], args)
 
 

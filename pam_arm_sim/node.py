@@ -53,6 +53,7 @@ from pam_arm_common.ros.realtime import process_threads, realtime_priority
 from pam_arm_common.ros.sender import SenderSubscription
 from pam_arm_sim.loop_statistics import LoopStatistics, LoopStatus
 from pam_arm_sim.pacer import Pacer
+from pam_arm_common.usage import answer_help
 from pam_arm_sim.plant import PLAUSIBLE_DELTA_P, Plant, PlantConfig, StateOutOfRange
 from pam_arm_sim.sender_gate import Decision, SenderGate, Verdict, graph_senders
 
@@ -392,6 +393,8 @@ class PlantNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``pam-arm-sim``."""
+    if answer_help("pam-arm-sim", __doc__, PlantConfig, args):
+        return 0
     return run(lambda context: [PlantNode(context=context)], args)
 
 

@@ -39,7 +39,7 @@ import numpy as np
 import yaml
 
 from pam_arm_common.names import CONTROLLER_NODE, PLANT_NODE, PROFILES, REFERENCE_NODE
-from pam_arm_common import yaml_numbers
+from pam_arm_common.param_text import load as load_yaml
 from pam_arm_common.schema import finite, from_parameters, refuse, specs, to_parameters
 from pam_arm_common.schema import integer as schema_integer
 from pam_arm_common.schema import require as schema_require
@@ -314,7 +314,7 @@ def parse(raw) -> SweepSpec:
 def read(path: Path):
     """A spec file's YAML, not yet checked; SpecError if it cannot be read."""
     try:
-        return yaml_numbers.load(Path(path).read_text())
+        return load_yaml(Path(path).read_text())  # 1e308 is a number, as users write it
     except (OSError, yaml.YAMLError) as exc:
         raise SpecError(f"spec: cannot read {path}: {exc}") from None
 

@@ -1,4 +1,4 @@
-"""pam_arm_common.yaml_numbers: floats read as people write them (YAML 1.2's), all else as
+"""pam_arm_common.param_text.load: floats read as people write them (YAML 1.2's), all else as
 yaml.safe_load reads it."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import math
 import pytest
 import yaml
 
-from pam_arm_common.yaml_numbers import load
+from pam_arm_common.param_text import load
 
 
 @pytest.mark.parametrize("text,value", [
