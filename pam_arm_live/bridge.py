@@ -25,7 +25,6 @@ Foxglove, over a Foxglove WebSocket server (foxglove-sdk; subprotocol ``foxglove
 
 from __future__ import annotations
 
-import struct
 import threading
 import time
 from typing import Any
@@ -34,6 +33,7 @@ import foxglove
 from foxglove.websocket import Capability, ServerListener, StatusLevel
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from visualization_msgs.msg import MarkerArray
 
 from pam_arm_common.diagnostics import ERROR, WARN, Diagnostics, Report
@@ -54,6 +54,7 @@ from pam_arm_common.ros import (
     use_sim_time_by_default,
     wall_timer,
 )
+from pam_arm_common.sim_clock import SimClock
 from pam_arm_live.config import BridgeConfig, rate_for
 from pam_arm_live.marker_msgs import arm_markers
 from pam_arm_live.parameters import ParameterMirror
@@ -63,10 +64,9 @@ __all__ = ["BridgeNode", "main"]
 
 _POLL_PERIOD = 0.5  # [s] discovery of topics and nodes
 _DEPTH = 10
-
-
-def _hidden(topic: str) -> bool:
-    return any(part.startswith("_") for part in topic.split("/") if part)
+#: How long a setParameters waits for the nodes' answers before it is answered with the
+#: values the cache then holds [s] (the server's thread waits; rclpy's never does).
+SET_WAIT = 2.0
 
 
 class _Forward:
@@ -124,8 +124,11 @@ class _Listener(ServerListener):
         return [_to_foxglove(*p) for p in self.bridge.mirror.get(list(param_names))]
 
     def on_set_parameters(self, client, parameters, request_id=None):
-        self.bridge.mirror.set([(p.name, _from_foxglove(p.get_value())) for p in parameters])
-        return [_to_foxglove(*p) for p in self.bridge.mirror.get([p.name for p in parameters])]
+        # Answered with the values in force once the nodes have answered: the new ones, or
+        # the old ones of a refused set (the spec's "updated values").
+        mirror = self.bridge.mirror
+        mirror.set([(p.name, _from_foxglove(p.get_value())) for p in parameters]).wait(SET_WAIT)
+        return [_to_foxglove(*p) for p in mirror.get([p.name for p in parameters])]
 
 
 def _from_foxglove(value: Any) -> Any:
@@ -153,7 +156,9 @@ class BridgeNode(Node):
         self.params = ConfigParameters(self, BridgeConfig, self._on_parameters)
         cfg = self.params.config
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
-        self._clock = self.get_clock()
+        # In sim time the node's clock is set from the /clock the bridge forwards anyway.
+        self._sim_clock = SimClock(self) if self.sim_time else None
+        self._sim_ns = 0  # the newest /clock [ns]: the sim time of a message's receipt
         self.forwards: dict[str, _Forward] = {}
         self._fox = foxglove.Context()
         self._listener = _Listener(self)
@@ -184,11 +189,11 @@ class BridgeNode(Node):
 
     # -- topics -----------------------------------------------------------------------------
     def _stamp(self) -> int:
-        return self._clock.now().nanoseconds
+        return self._sim_ns if self.sim_time else time.time_ns()
 
     def _poll(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic not in self.forwards and types and not _hidden(topic):
+            if topic not in self.forwards and types and not topic_or_service_is_hidden(topic):
                 self._advertise(topic, types[0])
         self.mirror.poll()
 
@@ -207,19 +212,26 @@ class BridgeNode(Node):
         channel = foxglove.Channel(topic, schema=schema, message_encoding="cdr",
                                    context=self._fox)
         rate = rate_for(self.params.config, topic)
+        clock = topic == CLOCK and self.sim_time
         forward = _Forward(channel, int(1e9 / rate) if rate > 0 else 0, self._stamp,
-                           self._on_clock if topic == CLOCK and self.sim_time else None)
+                           self._broadcast_time if clock else None)
         offers = [qos_from_profile(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
         qos = adapt_request_to_offers(offers, _DEPTH)
         if qos.durability == DurabilityPolicy.VOLATILE:
             qos.reliability = ReliabilityPolicy.BEST_EFFORT
-        self.create_subscription(cls, topic, forward, qos, raw=True)
+        self.create_subscription(cls, topic, self._clock_then(forward) if clock else forward,
+                                 qos, raw=True)
         self.forwards[topic] = forward
 
-    def _on_clock(self, msg: bytes) -> None:
-        # rosgraph_msgs/Clock in CDR: the 4-byte encapsulation header, int32 sec, uint32 nanosec.
-        sec, nanosec = struct.unpack_from("<iI" if msg[1] == 1 else ">iI", msg, 4)
-        self._serve("broadcast_time", sec * 1_000_000_000 + nanosec)
+    def _clock_then(self, forward: _Forward):
+        """The /clock callback: every tick sets the clock, then goes on as any message."""
+        def on_clock(msg: bytes) -> None:
+            self._sim_ns = self._sim_clock.on_clock(msg)
+            forward(msg)
+        return on_clock
+
+    def _broadcast_time(self, msg: bytes) -> None:
+        self._serve("broadcast_time", self._sim_ns)
 
     def _serve(self, method: str, *args) -> None:
         """Call the server's ``method`` unless it is stopped, one call at a time."""
@@ -284,6 +296,11 @@ class BridgeNode(Node):
             if not self._closed:
                 self._closed = True
                 self.server.stop()
+
+    def destroy_node(self) -> None:
+        if self._sim_clock is not None:
+            self._sim_clock.destroy()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -6,16 +6,26 @@ A Foxglove parameter is named ``<node's fully qualified name>.<parameter>``, e.g
 install work here too.
 
 The Foxglove server calls its listener from its own threads while rclpy spins in the
-node's; neither may wait for the other. So the values come from a cache, filled from each
-node's services when it appears and kept current from ``/parameter_events``; a set is sent
-to the node at once and answered with the values in force, and its outcome follows as a
-parameter update (accepted) or as an error status with the node's reason and the old value
-again (refused).
+node's; the rclpy thread never waits for the server's. So the values come from a cache,
+filled from each node's services when it appears and kept current from
+``/parameter_events``. A set is sent to the node at once; :meth:`ParameterMirror.set` gives
+an event that is set once every node has answered and the cache holds the values then in
+force, which the server's thread may wait for (a bounded wait) to answer with the updated
+values. A refusal also comes as an error status with the node's reason, and the old value
+again.
+
+A node's answers are not taken for granted: between processes a parameter service that has
+matched a client's request topic but not yet its response topic drops its answer (rmw logs
+"failed to send response"), so a node whose parameters have not come is asked again each
+:data:`RETRY_NS`. And rclpy answers a get with no values at all when one of the names has
+none (a parameter declared by type alone, as an empty list is): such a node is asked name
+by name, and the names with no value are left out.
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any, Callable
 
 from rcl_interfaces.msg import ParameterEvent, ParameterType
@@ -25,7 +35,10 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from pam_arm_common.ros import destroy_parameter_client
 
-__all__ = ["ParameterMirror", "split_name"]
+__all__ = ["ParameterMirror", "split_name", "RETRY_NS"]
+
+#: A node whose parameters have not come this long after it was asked is asked again [ns].
+RETRY_NS = 1_000_000_000
 
 
 def split_name(name: str) -> tuple[str, str]:
@@ -57,7 +70,8 @@ class ParameterMirror:
         self._lock = threading.Lock()
         self._values: dict[str, dict[str, tuple[Any, bool]]] = {}
         self._clients: dict[str, AsyncParameterClient] = {}
-        self._asked: set[str] = set()
+        self._asked: dict[str, int] = {}  # node → when its parameters were last asked [ns]
+        self._known: set[str] = set()  # nodes whose parameters came from their services
         node.create_subscription(ParameterEvent, "/parameter_events", self._on_event, 100)
 
     # -- the graph ------------------------------------------------------------------------
@@ -69,14 +83,17 @@ class ParameterMirror:
         for fqn in list(self._clients):
             if fqn not in present:
                 self._forget(fqn)
-            elif fqn not in self._asked and self._clients[fqn].services_are_ready():
-                self._asked.add(fqn)
-                self._clients[fqn].list_parameters(
-                    callback=lambda f, fqn=fqn: self._on_list(fqn, f))
+            elif fqn not in self._known and self._clients[fqn].services_are_ready():
+                now = time.monotonic_ns()
+                if now - self._asked.get(fqn, now - RETRY_NS) >= RETRY_NS:
+                    self._asked[fqn] = now
+                    self._clients[fqn].list_parameters(
+                        callback=lambda f, fqn=fqn: self._on_list(fqn, f))
 
     def _forget(self, fqn: str) -> None:
         destroy_parameter_client(self._node, self._clients.pop(fqn))
-        self._asked.discard(fqn)
+        self._asked.pop(fqn, None)
+        self._known.discard(fqn)
         with self._lock:
             self._values.pop(fqn, None)
 
@@ -87,26 +104,29 @@ class ParameterMirror:
         names = list(future.result().result.names)
         client.get_parameters(names, callback=lambda f: self._on_get(fqn, names, f))
 
-    def _on_get(self, fqn: str, names: list[str], future) -> None:
-        if future.result() is None:
-            return
-        values = {n: (parameter_value_to_python(v), v.type == ParameterType.PARAMETER_DOUBLE
-                      or v.type == ParameterType.PARAMETER_DOUBLE_ARRAY)
-                  for n, v in zip(names, future.result().values)}
+    def _on_get(self, fqn: str, names: list[str], future, then=None) -> None:
+        client, answer = self._clients.get(fqn), future.result()
+        if client is None or answer is None:
+            return _call(then)
+        if len(answer.values) != len(names):  # a name with no value: ask one by one
+            if len(names) > 1:
+                for n in names:
+                    client.get_parameters([n], callback=lambda f, n=n: self._on_get(fqn, [n], f))
+            return _call(then)
+        values = {n: _cached(v) for n, v in zip(names, answer.values)}
         with self._lock:
             self._values.setdefault(fqn, {}).update(values)
+        self._known.add(fqn)
         self._publish([(f"{fqn}.{n}", *v) for n, v in values.items()])
+        _call(then)
 
     def _on_event(self, event: ParameterEvent) -> None:
         fqn = event.node
         if fqn not in self._clients:  # settable as soon as its parameters are shown
             self._clients[fqn] = AsyncParameterClient(self._node, fqn)
-        changed = {}
-        for p in list(event.new_parameters) + list(event.changed_parameters):
-            kind = p.value.type
-            changed[p.name] = (parameter_value_to_python(p.value),
-                               kind in (ParameterType.PARAMETER_DOUBLE,
-                                        ParameterType.PARAMETER_DOUBLE_ARRAY))
+        changed = {p.name: _cached(p.value)
+                   for p in list(event.new_parameters) + list(event.changed_parameters)
+                   if p.value.type != ParameterType.PARAMETER_NOT_SET}
         with self._lock:
             mine = self._values.setdefault(fqn, {})
             mine.update(changed)
@@ -126,37 +146,82 @@ class ParameterMirror:
         wanted = set(names)
         return [p for p in every if p[0] in wanted]
 
-    def set(self, values: list[tuple[str, Any]]) -> None:
-        """Send each node its new values; the outcome comes back through ``publish`` and
-        ``status`` (see the module docstring)."""
+    def set(self, values: list[tuple[str, Any]]) -> threading.Event:
+        """Send each node its new values. The event returned is set once every node has
+        answered (or cannot be asked) and the cache holds the values then in force; a refusal
+        also comes through ``status`` (see the module docstring)."""
         by_node: dict[str, list[Parameter]] = {}
         for name, value in values:
             try:
                 fqn, param = split_name(name)
                 by_node.setdefault(fqn, []).append(Parameter(param, value=value))
             except (ValueError, TypeError) as exc:
-                self._status(f"cannot set {name}: {exc}")
+                self._status(f"cannot set {name} to {value!r}: {exc}")
+        done = _Countdown(len(by_node))
         for fqn, params in by_node.items():
             client = self._clients.get(fqn)
             if client is None:
-                self._status(f"cannot set {', '.join(p.name for p in params)}: "
+                self._status(f"cannot set {', '.join(_shown(p) for p in params)}: "
                              f"no node {fqn} in the graph")
+                done.one()
                 continue
             client.set_parameters(params, callback=lambda f, fqn=fqn, params=params:
-                                  self._on_set(fqn, params, f))
+                                  self._on_set(fqn, params, f, done.one))
+        return done.event
 
-    def _on_set(self, fqn: str, params: list[Parameter], future) -> None:
+    def _on_set(self, fqn: str, params: list[Parameter], future, then) -> None:
         response = future.result()
         if response is None:
             self._status(f"{fqn}: no answer to a parameter set")
-            return
-        refused = []
+            return then()
+        refused, taken = [], []
         for p, result in zip(params, response.results):
-            if not result.successful:
-                self._status(f"{fqn}: {p.name} refused: {result.reason}")
-                refused.append(p.name)
+            if result.successful:
+                taken.append(p.name)
+                continue
+            refused.append(p.name)
+            with self._lock:
+                declared = p.name in self._values.get(fqn, {})
+            reason = (result.reason if declared or "undeclared" not in result.reason
+                      else "the node has no such parameter (only declared ones can be set)")
+            self._status(f"{fqn}: {_shown(p)} refused: {reason}")
         with self._lock:
             old = self._values.get(fqn, {})
             back = [(f"{fqn}.{n}", *old[n]) for n in refused if n in old]
         if back:  # the client showed the value it asked for: show the one in force again
             self._publish(back)
+        if not taken:
+            return then()
+        # The values in force, as the node holds them (it may coerce, e.g. 2 to 2.0).
+        self._clients[fqn].get_parameters(
+            taken, callback=lambda f: self._on_get(fqn, taken, f, then))
+
+
+class _Countdown:
+    """An event set once :meth:`one` has been called ``n`` times (at once when ``n`` is 0)."""
+
+    def __init__(self, n: int) -> None:
+        self.event, self._left, self._lock = threading.Event(), n, threading.Lock()
+        if n == 0:
+            self.event.set()
+
+    def one(self) -> None:
+        with self._lock:
+            self._left -= 1
+            if self._left == 0:
+                self.event.set()
+
+
+def _call(then) -> None:
+    if then is not None:
+        then()
+
+
+def _cached(value) -> tuple[Any, bool]:
+    """A ``ParameterValue`` as the cache holds it: (Python value, whether it is a double)."""
+    return (parameter_value_to_python(value), value.type in (
+        ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_DOUBLE_ARRAY))
+
+
+def _shown(p: Parameter) -> str:
+    return f"{p.name} = {p.value!r}"

@@ -30,10 +30,10 @@ COMMANDS = {"play": 0, "pause": 1}  # playbackControlRequest.playbackCommand
 class Client:
     """A protocol client: every message received is kept, in order, by kind."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, subprotocols: tuple[str, ...] = (SUBPROTOCOL,)) -> None:
         self._stack = contextlib.ExitStack()
         self.ws = self._stack.enter_context(
-            connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL]))
+            connect(f"ws://127.0.0.1:{port}", subprotocols=list(subprotocols)))
         self.text: list[dict] = []
         self.data: list[tuple[int, int, bytes]] = []  # (subscription, log time, payload)
         self.times: list[int] = []
@@ -97,9 +97,17 @@ class Client:
 
     def parameters(self, names: list[str]) -> dict:
         """getParameters, waiting for the answer with our id: name → value."""
+        return self._answered("getParameters", parameterNames=names)
+
+    def set_parameters(self, values: dict) -> dict:
+        """setParameters with an id, waiting for the answer with that id: name → value."""
+        return self._answered("setParameters", parameters=[
+            {"name": n, "value": v} for n, v in values.items()])
+
+    def _answered(self, op: str, **fields) -> dict:
         self._next_id += 1
-        rid = f"get{self._next_id}"
-        self.send("getParameters", parameterNames=names, id=rid)
+        rid = f"{op}{self._next_id}"
+        self.send(op, id=rid, **fields)
         self.pump(lambda: self.ops("parameterValues", id=rid))
         answer = self.ops("parameterValues", id=rid)[0]
         return {p["name"]: p.get("value") for p in answer["parameters"]}
@@ -125,15 +133,18 @@ def _playback_state(message: bytes) -> dict:
 
 
 class LiveGraph:
-    """The bridge and a lockstep graph (running on) in one context, spun in a thread."""
+    """The bridge and a lockstep graph (running on) in one context, spun in a thread; with
+    ``bridge_parameters`` None, the graph alone (for a bridge of its own process)."""
 
     def __init__(self, context, probe, bridge_parameters=(), parameters=None) -> None:
-        self.bridge = BridgeNode(context=context, parameter_overrides=list(bridge_parameters))
+        self.bridge = (None if bridge_parameters is None else
+                       BridgeNode(context=context, parameter_overrides=list(bridge_parameters)))
         self.probe = probe
         self.nodes = graph.build(context, parameters or {"pam_arm_sim": {"mode": "lockstep"}})
         self.executor = EventsExecutor(context=context)
         for node in [self.bridge, probe, *self.nodes]:
-            self.executor.add_node(node)
+            if node is not None:
+                self.executor.add_node(node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -148,9 +159,11 @@ class LiveGraph:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(timeout=10)
-        self.bridge.close()
+        if self.bridge is not None:
+            self.bridge.close()
         for node in [*self.nodes, self.probe, self.bridge]:
-            node.destroy_node()
+            if node is not None:
+                node.destroy_node()
 
 
 @pytest.fixture
@@ -169,12 +182,27 @@ def live(context, make_probe, params):
 
 
 @pytest.fixture
+def graph_alone(context, make_probe):
+    """``graph_alone()``: a :class:`LiveGraph` with no bridge (a bridge of its own process
+    serves it), stopped after the test."""
+    made = []
+
+    def make():
+        made.append(LiveGraph(context, make_probe(), bridge_parameters=None))
+        return made[-1]
+
+    yield make
+    for g in made:
+        g.stop()
+
+
+@pytest.fixture
 def client():
     """``client(port)``: a protocol :class:`Client`, closed after the test."""
     made = []
 
-    def make(port: int) -> Client:
-        c = Client(port)
+    def make(port: int, subprotocols: tuple[str, ...] = (SUBPROTOCOL,)) -> Client:
+        c = Client(port, subprotocols)
         made.append(c)
         return c
 

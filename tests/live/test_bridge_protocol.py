@@ -50,7 +50,7 @@ def test_joint_states_decode_to_the_plants_states(live, client):
         # wall-clock stamp would be decades away).
         assert abs(log_time - t) < 100_000_000
     assert checked >= 1
-    assert c.times, "no Time message although the graph runs on /clock"
+    assert c.pump(lambda: c.times), "no Time message although the graph runs on /clock"
 
 
 def test_forwarding_is_decimated(live, client):
