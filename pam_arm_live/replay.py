@@ -94,6 +94,7 @@ class BagServer:
         self._stop = False
         self._period = round(1e9 / max_rate) if max_rate > 0 else 0
         self._next: dict[str, int] = {}
+        self._next_time = 0  # wall time [ns] from which the server's time is sent again
         self.sent: dict[str, int] = {}
         self.left_out: dict[str, str] = {}
         self.failure: BagError | None = None  #: what stopped the player, if the bag did
@@ -213,6 +214,7 @@ class BagServer:
         for msg in sorted(newest.values(), key=lambda m: m.log_time):
             self._emit(msg)
         self.server.broadcast_time(at)
+        self._next_time = time.monotonic_ns() + TIME_PERIOD_NS
 
     def _emit(self, msg: BagMessage) -> None:
         now = time.monotonic_ns()
@@ -239,23 +241,30 @@ class BagServer:
 
     def _wait_until(self, due: int) -> bool:
         """Wait until the playhead reaches bag time ``due``, sending the time as it goes;
-        False when a seek or :meth:`close` comes first."""
-        next_time = 0
+        False when a seek or :meth:`close` comes first. The time goes out once every
+        :data:`TIME_PERIOD_NS` of wall time while playing, however many messages come between
+        and whether the player waits for them or is behind."""
         while True:
             with self._cond:
                 if self._stop or self._seek_to is not None:
                     return False
                 wall = time.monotonic_ns()
                 left = self.playhead.wait(due, wall)
-                playing, now = self.playhead.playing, self.playhead.at(wall)
-                if left is not None and left <= 0:
+                reached = left is not None and left <= 0
+                now = self.playhead.at(wall) if self.playhead.playing else None
+                if now is not None and wall >= self._next_time:
+                    self._next_time = wall + TIME_PERIOD_NS
+                elif reached:
                     return True
-                if not playing or wall < next_time:
-                    timeout = left if left is not None else TIME_PERIOD_NS
-                    self._cond.wait(min(timeout, TIME_PERIOD_NS) / 1e9)
+                else:
+                    timeout = min(TIME_PERIOD_NS if left is None else left, TIME_PERIOD_NS)
+                    if now is not None:  # playing: wake for the next time to send, too
+                        timeout = min(timeout, self._next_time - wall)
+                    self._cond.wait(timeout / 1e9)
                     continue
             self.server.broadcast_time(now)
-            next_time = wall + TIME_PERIOD_NS
+            if reached:
+                return True
 
     def _end(self) -> None:
         """The bag is played: say so, and wait for a seek (or a play, which is one)."""

@@ -14,7 +14,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from pam_arm_bag.reader import BagReader
 from pam_arm_common.simtime import stamp_to_ns
-from pam_arm_live.replay import BagServer
+from pam_arm_live.replay import TIME_PERIOD_NS, BagServer
 from pam_arm_sim.model import TABLE_2
 
 SAMPLE = Path(__file__).resolve().parents[2] / "bags" / "sample"
@@ -190,3 +190,22 @@ def test_a_missing_bag_is_one_line(live, program):
     assert out.returncode == 1
     assert out.stderr.strip().splitlines() == [
         f"{program}: error: no/such/bag: no such bag (file or folder)"]
+
+
+def test_the_time_is_sent_once_every_50_ms_of_wall_time(served, client):
+    # While playing, bag time is speed × wall time, so times sent at least 50 ms of wall time
+    # apart are at least 50 ms × speed of bag time apart: checked on the times themselves.
+    speed = 4.0
+    server = served(paused=True)
+    c = client(server.port)
+    c.pump(lambda: c.ops("serverInfo"))
+    start, end = server.playhead.start, server.playhead.end
+    c.control("play", speed, start, "from the start")
+    c.pump(lambda: any(s["status"] == "ended" for s in c.states))
+    c.pump(lambda: end in c.times)
+    # From the seek's frame on (a seek is sent at once), up to the end (sent when reached).
+    since = len(c.times) - 1 - c.times[::-1].index(start)
+    played = [t for t in c.times[since:] if t < end]
+    gaps = [b - a for a, b in zip(played, played[1:])]
+    assert len(played) > 1 and min(gaps) >= TIME_PERIOD_NS * speed, played
+    assert len(played) <= (end - start) / (TIME_PERIOD_NS * speed) + 2
