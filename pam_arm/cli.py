@@ -1,7 +1,7 @@
 """``pam-arm``: the umbrella command.
 
     pam-arm run      the whole graph, in one process or as processes
-    pam-arm param    list/get/set/describe a running node's parameters (like ``ros2 param``)
+    pam-arm param    list/get/set/describe/dump a running node's parameters (like ``ros2 param``)
     pam-arm lifecycle get/list/set a managed node's lifecycle state (like ``ros2 lifecycle``)
     pam-arm status   every node's /diagnostics, once
     pam-arm simulate the closed loop offline, no ROS: metrics of one run
@@ -266,10 +266,11 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("status", help="every node's /diagnostics, once")
-    p.add_argument("--listen", type=float, default=2.5, help="listen this long [s]")
+    p.add_argument("--listen", type=float, default=10.0, help="wait at most this long [s] "
+                   "for every node publishing /diagnostics to be heard (default 10)")
     p.set_defaults(func=cmd_status)
 
-    p = sub.add_parser("param", help="list, get, set or describe a running node's parameters")
+    p = sub.add_parser("param", help="list, get, set, describe or dump a running node's parameters")
     p.add_argument("action", choices=("list", "get", "set", "describe", "dump"))
     p.add_argument("node", help="node name, e.g. pam_arm_controller or /arm2/pam_arm_controller")
     p.add_argument("name", nargs="?", help="parameter name")

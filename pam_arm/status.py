@@ -1,5 +1,11 @@
 """``pam-arm status``: the graph's ``/diagnostics`` once, as a terminal view: each node's
-latest status (level, message, values) heard within a few seconds."""
+latest status (level, message, values).
+
+It waits for what it needs rather than a fixed time: until every node seen publishing
+``/diagnostics`` has been heard (a node's statuses carry its full name as hardware id), or
+``listen`` seconds at most. Discovery on this machine can take seconds, and each node
+publishes once a second, so a fixed short wait could end before the first array came.
+"""
 
 from __future__ import annotations
 
@@ -14,13 +20,16 @@ from pam_arm_common.ros import run, wall_timer
 
 __all__ = ["StatusNode", "status_command", "render"]
 
+#: The most ``pam-arm status`` waits by default [s] (it ends sooner once all are heard).
+LISTEN = 10.0
+
 
 class StatusNode(Node):
-    """Listens to ``/diagnostics`` for ``listen`` seconds of wall time, then completes
-    ``finished``; ``statuses`` holds the latest status of each name; ``exit_code`` is 1 when
-    nothing was heard."""
+    """Listens to ``/diagnostics`` until every node publishing it has been heard, or for
+    ``listen`` seconds of wall time at most, then completes ``finished``; ``statuses`` holds
+    the latest status of each name; ``exit_code`` is 1 when nothing was heard."""
 
-    def __init__(self, listen: float = 2.5, **kwargs) -> None:
+    def __init__(self, listen: float = LISTEN, **kwargs) -> None:
         super().__init__("pam_arm_status", start_parameter_services=False, **kwargs)
         self.statuses: dict = {}
         self.finished = Future()
@@ -33,8 +42,16 @@ class StatusNode(Node):
         for status in msg.status:
             self.statuses[status.name] = status
 
+    def unheard(self) -> set[str]:
+        """Full names of the nodes publishing ``/diagnostics`` that have not been heard."""
+        publishers = {f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_publishers_info_by_topic(DIAGNOSTICS)}
+        return publishers - {s.hardware_id for s in self.statuses.values()}
+
     def _check(self) -> None:
-        if time.monotonic() >= self._until and not self.finished.done():
+        if self.finished.done():
+            return
+        if self.statuses and not self.unheard() or time.monotonic() >= self._until:
             self.exit_code = 0 if self.statuses else 1
             print(render(self.statuses) if self.statuses else
                   "no /diagnostics heard (is a graph running on this ROS_DOMAIN_ID?)")
@@ -51,5 +68,5 @@ def render(statuses: dict) -> str:
     return "\n".join(lines)
 
 
-def status_command(listen: float = 2.5) -> int:
+def status_command(listen: float = LISTEN) -> int:
     return run(lambda context: [StatusNode(listen, context=context)])

@@ -4,7 +4,9 @@ Subscribes ``/clock`` and, for each tick t, publishes ``reference``
 (trajectory_msgs/JointTrajectory, joint ``elbow``, one point with positions, velocities and
 accelerations = q_d(t), q̇_d(t), q̈_d(t), header stamp = t). Being driven by the clock, it
 runs at the plant's rate in both time modes; ``profile`` and every trajectory parameter can be
-changed while running.
+changed while running. ``/diagnostics`` (``pam_arm_reference: reference``, 1 Hz, stamped in
+sim time): the trajectory, the references published and those left out (WARN when any was
+not finite, or while it waits for the controller to match ``reference``).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
 from pam_arm_common import wire
+from pam_arm_common.diagnostics import WARN, Diagnostics, Report
 from pam_arm_common.names import CLOCK, JOINT, REFERENCE, REFERENCE_NODE
 from pam_arm_common.ros import (
     LOOP_QOS,
@@ -41,6 +44,7 @@ class ReferenceNode(Node):
         self.params = ConfigParameters(self, ReferenceConfig, self._on_parameters)
         self.trajectory = make_reference(self.params.config)
         self.failed = 0  #: references not published because they were not finite
+        self.published = 0  #: references published
         # The node's own clock is set from the /clock it takes anyway: one message in a step.
         self._sim_clock = SimClock(self)
         # Serialized in and out (pam_arm_common.wire): the same bytes, a fraction of the cost.
@@ -53,6 +57,7 @@ class ReferenceNode(Node):
         # stall a lockstep run, or be missing from its bag.
         self._held = False
         self._until_matched = wall_timer(self, 0.01, self._send_held)
+        Diagnostics(self, "reference", self.report)
         self.get_logger().info(f"reference: {self.trajectory}")
 
     def _on_parameters(self, cfg: ReferenceConfig, names: set) -> None:
@@ -75,13 +80,28 @@ class ReferenceNode(Node):
         out = self._msg = self._reference_wire.write(sec, nanosec, q_d, qdot_d, qddot_d)
         if self._until_matched is None:
             self._pub.publish(out)
+            self.published += 1
         else:
             self._held = True
             self._send_held()
 
+    def report(self) -> Report:
+        """What the node has published so far, for ``/diagnostics``."""
+        r = Report(values={"profile": self.params.config.profile,
+                           "trajectory": str(self.trajectory),
+                           "sim time [s]": f"{self.get_clock().now().nanoseconds / 1e9:.3f}",
+                           "published": self.published, "not finite": self.failed},
+                   message=f"{self.params.config.profile}, {self.published} published")
+        if self.failed:
+            r.worse(WARN, f"{self.failed} references were not finite: not published")
+        elif self._until_matched is not None:
+            r.worse(WARN, "waiting for the controller (and wait_for) to match reference")
+        return r
+
     def _send_held(self) -> None:
         if self._held and reaches_all(self, self._pub, self.params.config.wait_for):
             self._pub.publish(self._msg)
+            self.published += 1
             self._held = False
             self.destroy_timer(self._until_matched)
             self._until_matched = None

@@ -112,7 +112,7 @@ class PlantNode(Node):
         wall_timer(self, 2.0, self._on_progress)
         self._reported = (time.monotonic(), 0, 0, 0, 0)  # wall time, k, late, skipped, saturated
         self.saturated_steps = 0  #: steps whose command the limit clipped
-        Diagnostics(self, "loop", self.report)
+        Diagnostics(self, "loop", self.report, stamp=lambda: self.plant.t_ns)
         self.get_logger().info(
             f"{cfg.mode}, dt = {cfg.dt:g} s, model {cfg.model} with {cfg.uncertainty:+.1%} on "
             f"every δ, q0 = {cfg.initial_position:g} rad; waiting for a controller and a reference")

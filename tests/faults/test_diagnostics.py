@@ -88,10 +88,34 @@ def test_pam_arm_status_prints_every_node_once(context, executor, spin_until, pr
         plant={"duration": 1000.0}).parameters())
     for n in nodes:
         executor.add_node(n)
-    status = processes.start([sys.executable, "-m", "pam_arm.cli", "status", "--listen", "3"],
+    status = processes.start([sys.executable, "-m", "pam_arm.cli", "status", "--listen", "60"],
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert spin_until(executor, lambda: status.poll() is not None, timeout=60)
     out = status.stdout.read()
     assert status.returncode == 0, out
     assert "[WARN] pam_arm_controller: control — eq. 30's sufficient conditions fail" in out
     assert "[OK] pam_arm_sim: loop" in out and "    steps/s: " in out
+
+
+def test_two_arms_two_entries_every_node_in_sim_time_and_status_waits_for_all(
+        context, executor, spin_until):
+    from pam_arm.status import StatusNode
+    from pam_arm_common.simtime import stamp_to_ns
+
+    parameters = Scenario.paper("csmc", "sines").with_parameters(
+        plant={"duration": 1000.0}).parameters()
+    nodes = graph.build(context, parameters) + graph.build(context, parameters, "/arm2")
+    stamps: dict = {}
+    listener = Node("listener", context=context)
+    listener.create_subscription(DiagnosticArray, DIAGNOSTICS, lambda m: stamps.update(
+        {s.name: stamp_to_ns(m.header.stamp) for s in m.status}), 10)
+    status = StatusNode(listen=600.0, context=context)  # ends once every node is heard
+    for n in [*nodes, listener, status]:
+        executor.add_node(n)
+    assert spin_until(executor, status.finished.done, timeout=60)
+    tasks = {"pam_arm_sim: loop", "pam_arm_reference: reference", "pam_arm_controller: control"}
+    assert set(status.statuses) == tasks | {f"arm2/{t}" for t in tasks}
+    assert status.exit_code == 0 and not status.unheard()
+    assert spin_until(executor, lambda: set(status.statuses) <= set(stamps), timeout=10)
+    # Sim time: the runs are far from a day long; a wall-time stamp is decades away.
+    assert all(0 <= t < 86_400 * 10**9 for t in stamps.values()), stamps
