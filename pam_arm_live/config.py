@@ -54,7 +54,8 @@ class BridgeConfig(Config):
     topic_rates: tuple = parameter((), "per-topic exceptions to max_rate, as TOPIC=HZ (0 = "
                                    "every message), e.g. /controller_state=1000",
                                    item=str, rule=_rates_ok,
-                                   rule_text=f"each entry TOPIC=HZ with HZ 0 or at least {MIN_RATE:g}")
+                                   rule_text=f"each entry TOPIC=HZ with HZ 0 or at least "
+                                             f"{MIN_RATE:g}")
     markers_rate: float = parameter(30.0, "rate of arm_markers [Hz], on wall time",
                                     low=0.0, low_open=True, high=1000.0, read_only=True)
 

@@ -108,17 +108,28 @@ class ParameterMirror:
         client, answer = self._clients.get(fqn), future.result()
         if client is None or answer is None:
             return _call(then)
-        if len(answer.values) != len(names):  # a name with no value: ask one by one
-            if len(names) > 1:
-                for n in names:
-                    client.get_parameters([n], callback=lambda f, n=n: self._on_get(fqn, [n], f))
-            return _call(then)
-        values = {n: _cached(v) for n, v in zip(names, answer.values)}
-        with self._lock:
-            self._values.setdefault(fqn, {}).update(values)
-        self._known.add(fqn)
-        self._publish([(f"{fqn}.{n}", *v) for n, v in values.items()])
+        if len(answer.values) == len(names):
+            self._store(fqn, dict(zip(names, answer.values)))
+            self._known.add(fqn)
+        elif len(names) > 1:  # a name with no value: ask one by one; known once all answer
+            each = _Countdown(len(names), lambda: self._known.add(fqn))
+            for n in names:
+                client.get_parameters([n], callback=lambda f, n=n: self._on_one(fqn, n, f, each))
         _call(then)
+
+    def _on_one(self, fqn: str, name: str, future, each: "_Countdown") -> None:
+        answer = future.result()
+        if answer is None or fqn not in self._clients:
+            return  # never known: the node is asked again
+        if answer.values:
+            self._store(fqn, {name: answer.values[0]})
+        each.one()
+
+    def _store(self, fqn: str, values: dict) -> None:
+        cached = {n: _cached(v) for n, v in values.items()}
+        with self._lock:
+            self._values.setdefault(fqn, {}).update(cached)
+        self._publish([(f"{fqn}.{n}", *v) for n, v in cached.items()])
 
     def _on_event(self, event: ParameterEvent) -> None:
         fqn = event.node
@@ -198,18 +209,25 @@ class ParameterMirror:
 
 
 class _Countdown:
-    """An event set once :meth:`one` has been called ``n`` times (at once when ``n`` is 0)."""
+    """An event set (and ``then`` called) once :meth:`one` has been called ``n`` times (at
+    once when ``n`` is 0)."""
 
-    def __init__(self, n: int) -> None:
-        self.event, self._left, self._lock = threading.Event(), n, threading.Lock()
+    def __init__(self, n: int, then: Callable[[], None] | None = None) -> None:
+        self.event, self._lock = threading.Event(), threading.Lock()
+        self._left, self._then = n, then
         if n == 0:
-            self.event.set()
+            self._done()
 
     def one(self) -> None:
         with self._lock:
             self._left -= 1
-            if self._left == 0:
-                self.event.set()
+            done = self._left == 0
+        if done:
+            self._done()
+
+    def _done(self) -> None:
+        self.event.set()
+        _call(self._then)
 
 
 def _call(then) -> None:

@@ -61,7 +61,8 @@ def test_a_set_is_answered_with_the_values_in_force(arm):
     assert c.set_parameters({EXPONENT: 0.9}) == {EXPONENT: 0.5}
     c.pump(lambda: c.ops("status", level=2))
     reason = c.ops("status", level=2)[0]["message"]
-    assert reason.startswith("/pam_arm_controller: sta.exponent = 0.9 refused: ") and "Max: 0.5" in reason, reason
+    assert reason.startswith("/pam_arm_controller: sta.exponent = 0.9 refused: ")
+    assert "Max: 0.5" in reason, reason
     assert g.node("pam_arm_controller").params.config.sta_exponent == 0.5
 
 
