@@ -13,7 +13,14 @@ Printed: the share of steps published more than 1 ms late (and its ratio to the 
 the bridge process's CPU [% of one core] (and its ratio to the graph process's), the
 latency p50/p99 [ms] (and their ratio to the bare subscriber's).
 
-    python benchmarks/bridge.py [--seconds 20]
+With ``--forward N``: the forward rate with nothing decimated (``max_rate:=0``), in N
+realtime runs of the same graph, each with two servers at once on the loop's topics: the
+bridge and a bare foxglove-sdk relay (a raw subscription per topic whose callback logs the
+bytes to a channel, nothing else), each with a client subscribed to those topics. Which of
+the two starts first alternates from run to run. Printed per run and as the median: the
+messages a second each client got per topic, and the bridge's over the relay's.
+
+    python benchmarks/bridge.py [--seconds 20] [--forward N]
 
 Prints figures; asserts nothing. Runs on a domain of its own, on this machine only.
 """
@@ -62,6 +69,7 @@ CLIENT = r'''
 import json, struct, sys, time
 from websockets.sync.client import connect
 port, seconds = int(sys.argv[1]), float(sys.argv[2])
+only = set(json.loads(sys.argv[3])) if len(sys.argv) > 3 else None
 lat, counts, channels, subs = [], {}, {}, {}
 with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
     end = time.monotonic() + seconds
@@ -80,7 +88,8 @@ with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
                 ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                     {"id": s, "channelId": cid} for s in again]}))
             if d["op"] == "advertise":
-                new = [c for c in d["channels"] if c["id"] not in channels]
+                new = [c for c in d["channels"] if c["id"] not in channels
+                       and (only is None or c["topic"] in only)]
                 for c in new:
                     channels[c["id"]] = c["topic"]
                     subs[len(subs) + 1] = c["topic"]
@@ -95,6 +104,45 @@ with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"]) as ws:
             if topic == "/bench_stamp":
                 lat.append(time.time() - struct.unpack_from("<d", m, 13 + 4)[0])
 print(json.dumps({"latency": lat, "counts": counts}))
+'''
+
+
+#: The loop's topics, which the bridge and the bare relay both serve in --forward.
+LOOP_TOPICS = ["/joint_states", "/clock", "/reference", "/delta_p", "/controller_state",
+               "/plant_state"]
+
+RELAY = r'''
+import json, sys, time, foxglove, rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from pam_arm_common.endpoints import message_class
+from pam_arm_common.msgdefs import message_definition
+port, topics = int(sys.argv[1]), json.loads(sys.argv[2])
+rclpy.init()
+node = Node("bench_bare_relay")
+fox = foxglove.Context()
+server = foxglove.start_server(port=port, supported_encodings=["cdr"], context=fox)
+qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+types, subs = {}, []
+while len(types) < len(topics):
+    types.update({t: ty[0] for t, ty in node.get_topic_names_and_types() if t in topics})
+    time.sleep(0.1)
+for topic, type_name in types.items():
+    encoding, text = message_definition(type_name)
+    channel = foxglove.Channel(topic, schema=foxglove.Schema(
+        name=type_name, encoding=encoding, data=text.encode()), message_encoding="cdr",
+        context=fox)
+    subs.append(node.create_subscription(message_class(type_name), topic,
+                                         lambda m, c=channel: c.log(m), qos, raw=True))
+print("ready", flush=True)
+executor = EventsExecutor()
+executor.add_node(node)
+try:
+    while True:
+        executor.spin_once(timeout_sec=0.1)
+except KeyboardInterrupt:
+    pass
 '''
 
 
@@ -183,12 +231,87 @@ def run(seconds: float, bridge: bool, client: bool) -> dict:
     return out
 
 
+def _servers(port: int, relay_port: int, relay_first: bool) -> list[subprocess.Popen]:
+    """The bridge (every message) and the bare relay, started in the order asked."""
+    bridge = [sys.executable, "-m", "pam_arm_live.bridge", "--ros-args", "-p", f"port:={port}",
+              "-p", "max_rate:=0.0", "--log-level", "warn"]
+    relay = [sys.executable, "-c", RELAY, str(relay_port), json.dumps(LOOP_TOPICS)]
+    started = []
+    for cmd in ([relay, bridge] if relay_first else [bridge, relay]):
+        started.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL))
+    return started
+
+
+def forward_run(seconds: float, relay_first: bool) -> dict:
+    """One realtime run served by the bridge and the bare relay at once: messages a second
+    each client got, per topic."""
+    port, relay_port = _free_port(), _free_port()
+    side = []
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    nodes = graph.build(ctx, {"pam_arm_sim": {"mode": "realtime", "duration": seconds + 6},
+                              "pam_arm_controller": {"law": "sta"}})
+    plant = nodes[-1]
+    ex = EventsExecutor(context=ctx)
+    for n in nodes:
+        ex.add_node(n)
+    try:
+        side = _servers(port, relay_port, relay_first)
+        _wait_listening(port)
+        _wait_listening(relay_port)
+        while not plant.started:
+            ex.spin_once(timeout_sec=0.05)
+        # Both see the topics (the relay listens only once it has them all), then count.
+        end = time.monotonic() + 3
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        clients = {name: subprocess.Popen([sys.executable, "-c", CLIENT, str(p), str(seconds),
+                                           json.dumps(LOOP_TOPICS)], stdout=subprocess.PIPE,
+                                          text=True)
+                   for name, p in (("bridge", port), ("relay", relay_port))}
+        while any(c.poll() is None for c in clients.values()):
+            ex.spin_once(timeout_sec=0.05)
+        return {name: {t: n / seconds for t, n in json.loads(c.communicate()[0])["counts"].items()}
+                for name, c in clients.items()}
+    finally:
+        for p in side:
+            p.send_signal(2)
+        for p in side:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def forward(runs: int, seconds: float) -> None:
+    print(f"domain {DOMAIN}; forward rate, max_rate:=0, {runs} realtime runs of {seconds:g} s "
+          f"at 1 kHz, bridge and bare relay at once [messages/s the client got]\n")
+    ratios: dict[str, list[float]] = {}
+    for i in range(runs):
+        got = forward_run(seconds, relay_first=bool(i % 2))
+        line = []
+        for topic in LOOP_TOPICS:
+            b, r = got["bridge"].get(topic, 0.0), got["relay"].get(topic, 0.0)
+            ratios.setdefault(topic, []).append(b / r if r else float("nan"))
+            line.append(f"{topic} {b:.0f}/{r:.0f}")
+        print(f"  run {i + 1} ({'relay' if i % 2 else 'bridge'} first): " + ", ".join(line))
+    print("\n  bridge / relay, median over the runs: " + ", ".join(
+        f"{t} {np.nanmedian(v):.2f}x" for t, v in ratios.items()))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="length of each realtime run")
+    ap.add_argument("--forward", type=int, default=0, metavar="N",
+                    help="instead: N runs of the bridge beside a bare relay, nothing decimated")
     args = ap.parse_args()
     import logging
     logging.disable(logging.INFO)
+    if args.forward:
+        return forward(args.forward, args.seconds)
     print(f"domain {DOMAIN}; realtime runs of {args.seconds:g} s at 1 kHz\n")
     floor = run(args.seconds, bridge=False, client=False)
     idle = run(args.seconds, bridge=True, client=False)
