@@ -72,6 +72,7 @@ class ParameterMirror:
         self._clients: dict[str, AsyncParameterClient] = {}
         self._asked: dict[str, int] = {}  # node → when its parameters were last asked [ns]
         self._known: set[str] = set()  # nodes whose parameters came from their services
+        self._listed: set[str] = set()  # nodes the graph has listed
         node.create_subscription(ParameterEvent, "/parameter_events", self._on_event, 100)
 
     # -- the graph ------------------------------------------------------------------------
@@ -80,9 +81,13 @@ class ParameterMirror:
         present = {_fqn(ns, n) for n, ns in self._node.get_node_names_and_namespaces()}
         for fqn in present - set(self._clients):
             self._clients[fqn] = AsyncParameterClient(self._node, fqn)
+        self._listed |= present
         for fqn in list(self._clients):
             if fqn not in present:
-                self._forget(fqn)
+                # Gone from the graph; one heard of by its parameter events only may not be
+                # listed yet (discovery of node names can lag): kept.
+                if fqn in self._listed:
+                    self._forget(fqn)
             elif fqn not in self._known and self._clients[fqn].services_are_ready():
                 now = time.monotonic_ns()
                 if now - self._asked.get(fqn, now - RETRY_NS) >= RETRY_NS:
@@ -94,6 +99,7 @@ class ParameterMirror:
         destroy_parameter_client(self._node, self._clients.pop(fqn))
         self._asked.pop(fqn, None)
         self._known.discard(fqn)
+        self._listed.discard(fqn)
         with self._lock:
             self._values.pop(fqn, None)
 
@@ -105,13 +111,16 @@ class ParameterMirror:
         client.get_parameters(names, callback=lambda f: self._on_get(fqn, names, f))
 
     def _on_get(self, fqn: str, names: list[str], future, then=None) -> None:
+        """The answer to a get of ``names``: all of the node's (then it is known), or, with
+        ``then``, those a set changed."""
         client, answer = self._clients.get(fqn), future.result()
         if client is None or answer is None:
             return _call(then)
         if len(answer.values) == len(names):
             self._store(fqn, dict(zip(names, answer.values)))
-            self._known.add(fqn)
-        elif len(names) > 1:  # a name with no value: ask one by one; known once all answer
+            if then is None:
+                self._known.add(fqn)
+        elif len(names) > 1 and then is None:  # a name with no value: one by one
             each = _Countdown(len(names), lambda: self._known.add(fqn))
             for n in names:
                 client.get_parameters([n], callback=lambda f, n=n: self._on_one(fqn, n, f, each))
