@@ -18,7 +18,8 @@ realtime runs of the same graph, each with two servers at once on the loop's top
 bridge and a bare foxglove-sdk relay (a raw subscription per topic whose callback logs the
 bytes to a channel, nothing else), each with a client subscribed to those topics. Which of
 the two starts first alternates from run to run. Printed per run and as the median: the
-messages a second each client got per topic, and the bridge's over the relay's.
+messages a second each client got per topic and each server's CPU, and the bridge's over the
+relay's.
 
     python benchmarks/bridge.py [--seconds 20] [--forward N]
 
@@ -265,14 +266,20 @@ def forward_run(seconds: float, relay_first: bool) -> dict:
         end = time.monotonic() + 3
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
+        names = ["relay", "bridge"] if relay_first else ["bridge", "relay"]
+        cpu0, t0 = [_cpu(p.pid) for p in side], time.monotonic()
         clients = {name: subprocess.Popen([sys.executable, "-c", CLIENT, str(p), str(seconds),
                                            json.dumps(LOOP_TOPICS)], stdout=subprocess.PIPE,
                                           text=True)
                    for name, p in (("bridge", port), ("relay", relay_port))}
         while any(c.poll() is None for c in clients.values()):
             ex.spin_once(timeout_sec=0.05)
-        return {name: {t: n / seconds for t, n in json.loads(c.communicate()[0])["counts"].items()}
-                for name, c in clients.items()}
+        wall = time.monotonic() - t0
+        got = {name: {t: n / seconds for t, n in json.loads(c.communicate()[0])["counts"].items()}
+               for name, c in clients.items()}
+        for name, p, c0 in zip(names, side, cpu0):
+            got[name]["cpu"] = (_cpu(p.pid) - c0) / wall
+        return got
     finally:
         for p in side:
             p.send_signal(2)
@@ -297,7 +304,10 @@ def forward(runs: int, seconds: float) -> None:
             b, r = got["bridge"].get(topic, 0.0), got["relay"].get(topic, 0.0)
             ratios.setdefault(topic, []).append(b / r if r else float("nan"))
             line.append(f"{topic} {b:.0f}/{r:.0f}")
-        print(f"  run {i + 1} ({'relay' if i % 2 else 'bridge'} first): " + ", ".join(line))
+        cpu = got["bridge"]["cpu"], got["relay"]["cpu"]
+        ratios.setdefault("CPU", []).append(cpu[0] / cpu[1])
+        print(f"  run {i + 1} ({'relay' if i % 2 else 'bridge'} first): " + ", ".join(line)
+              + f"; CPU {cpu[0]:.0%}/{cpu[1]:.0%} of a core")
     print("\n  bridge / relay, median over the runs: " + ", ".join(
         f"{t} {np.nanmedian(v):.2f}x" for t, v in ratios.items()))
 
