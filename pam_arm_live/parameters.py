@@ -77,7 +77,8 @@ class ParameterMirror:
 
     # -- the graph ------------------------------------------------------------------------
     def poll(self) -> None:
-        """Ask each new node for its parameters once its services are there."""
+        """Ask each new node for its parameters once its services are there, and again each
+        :data:`RETRY_NS` until they have come."""
         present = {_fqn(ns, n) for n, ns in self._node.get_node_names_and_namespaces()}
         for fqn in present - set(self._clients):
             self._clients[fqn] = AsyncParameterClient(self._node, fqn)
