@@ -1,7 +1,7 @@
 """``pam-arm``: the umbrella command.
 
     pam-arm run      the whole graph, in one process or as processes
-    pam-arm param    list/get/set/describe a running node's parameters (like ``ros2 param``)
+    pam-arm param    list/get/set/describe/dump a running node's parameters (like ``ros2 param``)
     pam-arm lifecycle get/list/set a managed node's lifecycle state (like ``ros2 lifecycle``)
     pam-arm status   every node's /diagnostics, once
     pam-arm simulate the closed loop offline, no ROS: metrics of one run
@@ -150,7 +150,8 @@ def _run_parser(sub) -> None:
 
 def _status_parser(sub) -> None:
     p = sub.add_parser("status", help="every node's /diagnostics, once")
-    p.add_argument("--listen", type=float, default=2.5, help="listen this long [s]")
+    p.add_argument("--listen", type=float, default=10.0, help="wait at most this long [s] "
+                   "for every node publishing /diagnostics to be heard (default 10)")
     p.set_defaults(func=cmd_status)
 
 

@@ -109,7 +109,7 @@ class PlantNode(Node):
         # Held by the pacer over a step and by a parameter change over its application.
         self._stepping = threading.Lock()
         wall_timer(self, 2.0, self._on_progress)
-        Diagnostics(self, "loop", self.report)
+        Diagnostics(self, "loop", self.report, stamp=lambda: self.plant.t_ns)
         self.get_logger().info(
             f"{cfg.mode}, dt = {cfg.dt:g} s, model {cfg.model} with {cfg.uncertainty:+.1%} on "
             f"every δ, q0 = {cfg.initial_position:g} rad; waiting for a controller and a reference")
