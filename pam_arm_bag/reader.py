@@ -21,6 +21,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap.records import Message
 
+from pam_arm_bag.chunks import file_messages
 from pam_arm_bag.errors import (
     BagNotFoundError,
     CorruptBagError,
@@ -52,6 +53,14 @@ def _file_messages(file: McapFile, topics: set[str] | None, start: int | None, s
     names = {cid: (ch.topic, file.schemas[ch.schema_id].name if ch.schema_id in file.schemas
                    else "") for cid, ch in file.channels.items()}
     try:
+        if file.indexed and not log_time_order:
+            wanted = None if topics is None else {cid for cid, (topic, _) in names.items()
+                                                  if topic in topics}
+            for cid, sequence, log_time, publish_time, data in file_messages(file.path, wanted):
+                if (start is None or log_time >= start) and (stop is None or log_time < stop):
+                    topic, type_name = names[cid]
+                    yield BagMessage(topic, type_name, data, log_time, publish_time, sequence)
+            return
         if file.indexed:
             with open(file.path, "rb") as f:
                 for _, channel, m in make_reader(f, validate_crcs=True).iter_messages(
@@ -72,6 +81,8 @@ def _file_messages(file: McapFile, topics: set[str] | None, start: int | None, s
                         found.append(BagMessage(topic, type_name, m.data, m.log_time,
                                                 m.publish_time, m.sequence))
         yield from sorted(found, key=_log_time) if log_time_order else found
+    except CorruptBagError:
+        raise
     except Exception as exc:  # whatever the decoder met
         raise CorruptBagError(f"{file.path}: unreadable data ({one_line(exc)})") from None
 

@@ -151,6 +151,12 @@ class Run:
     #: it winds up while the actuator saturates (``controller_state``'s ``sta_z``)
     integral: np.ndarray = field(default=None)
     parameters: dict = field(default_factory=dict)  #: node → ROS parameters of the run
+    #: whether q and qdot are the true state (False: a bag without ``plant_state``, where
+    #: they are what the sensors measured)
+    truth: bool = True
+    saturated: np.ndarray = field(default=None)  #: 1 where the valves clipped ΔP (plant_state)
+    #: the muscle pressures P_b, P_t [kPa] at t_k, shape (N, 2) (plant_state)
+    pressures: np.ndarray = field(default=None)
 
     @property
     def dt(self) -> float:
