@@ -6,7 +6,8 @@
     pam-arm status   every node's /diagnostics, once
     pam-arm simulate the closed loop offline, no ROS: metrics of one run
     pam-arm demo     the paper's four runs through the graph, recorded, and the report
-    pam-arm report   the report from recorded bags
+    pam-arm report   any recorded runs measured and drawn, side by side
+    pam-arm paper    the paper reproduced from its four runs (claims, figures, studies)
     pam-arm params   the path of a ready-made parameter file (the paper's runs)
     pam-arm bag      info / reindex a bag
     pam-arm replay   a bag onto the graph (pam-arm-replay); with --live, to Foxglove
@@ -23,6 +24,7 @@ from pathlib import Path
 
 import yaml
 
+from pam_arm import report_commands
 from pam_arm_common.names import CONTROLLER_NODE, LAWS, MODES, PLANT_NODE, PROFILES, REFERENCE_NODE
 
 __all__ = ["main"]
@@ -102,16 +104,6 @@ def cmd_demo(args) -> int:
     from pam_arm.demo import demo
 
     return demo(Path(args.output), processes=args.processes)
-
-
-def cmd_report(args) -> int:
-    from pam_arm_analysis.paper.report import reproduce
-    from pam_arm_analysis.loop.runs import read_run
-
-    runs = {Path(b).name: read_run(Path(b)) for b in args.bags}
-    out = reproduce(Path(args.output), runs=runs, progress=print)
-    print(f"report: {out}")
-    return 0
 
 
 def cmd_status(args) -> int:
@@ -294,10 +286,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--processes", action="store_true", help="run the nodes as processes")
     p.set_defaults(func=cmd_demo)
 
-    p = sub.add_parser("report", help="the report (metrics, claims, figures) from bags")
-    p.add_argument("bags", nargs="+", help="bag folders of pam-arm runs")
-    p.add_argument("--output", default="report", help="report folder")
-    p.set_defaults(func=cmd_report)
+    report_commands.add_parsers(sub)
 
     p = sub.add_parser("params", help="path of a ready-made parameter file of the paper's runs")
     p.add_argument("name", nargs="?", help="csmc_sines, sta_sines, csmc_steps or sta_steps")

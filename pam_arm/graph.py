@@ -18,10 +18,16 @@ from rclpy.parameter import Parameter
 
 from pam_arm_common.names import (
     BRIDGE_NODE,
+    CLOCK,
     CONTROLLER_NODE,
+    CONTROLLER_STATE,
+    DELTA_P,
+    JOINT_STATES,
     LOOP_NODES,
     PLANT_NODE,
+    PLANT_STATE,
     RECORDER_NODE,
+    REFERENCE,
     REFERENCE_NODE,
 )
 
@@ -42,14 +48,21 @@ def _overrides(values: dict) -> list[Parameter]:
             for name, v in values.items()]
 
 
+#: The topics each loop node publishes, by their relative names.
+_PUBLISHES = {PLANT_NODE: (JOINT_STATES, PLANT_STATE, CLOCK.lstrip("/")),
+              REFERENCE_NODE: (REFERENCE,), CONTROLLER_NODE: (DELTA_P, CONTROLLER_STATE)}
+
+
 def _recorded(parameters: dict[str, dict]) -> dict[str, dict]:
     """The parameters with every loop node waiting for the recorder before its first message:
     discovery between processes can take seconds (LOCALHOST discovery), and a node that
     started without it would leave the first messages of its topics out of the bag."""
     out = dict(parameters)
+    recorded = {t.rsplit("/", 1)[-1] for t in parameters.get(RECORDER_NODE, {}).get("topics", ())}
     for name in LOOP_NODES:
         values = parameters.get(name, {})
-        if not values.get("wait_for"):
+        # A node none of whose topics the recorder takes has nothing to wait for.
+        if not values.get("wait_for") and (not recorded or recorded & set(_PUBLISHES[name])):
             out[name] = {**values, "wait_for": (RECORDER_NODE,)}
     return out
 

@@ -81,8 +81,9 @@ def file_messages(path: Path, channels: set[int] | None) -> Iterator[tuple[int, 
             except CorruptBagError:
                 raise
             except Exception as exc:  # whatever the decompressor met
-                raise CorruptBagError(f"{path}: the chunk at byte {body_at} cannot be read "
-                                      f"({exc})") from None
+                raise CorruptBagError(f"{path}: the chunk at byte {body_at} is damaged ({exc}): "
+                                      f"run 'pam-arm bag reindex' to recover the others"
+                                      ) from None
             yield from _messages(records, channels)
         elif op == _MESSAGE_OP:
             yield from _messages(bytes(view[pos - length - _RECORD.size:pos]), channels)

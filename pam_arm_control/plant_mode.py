@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 
 from pam_arm_common.names import MODES, REALTIME
-from pam_arm_common.ros import destroy_parameter_client, matched, reaches_all, wall_timer
+from pam_arm_common.ros import destroy_parameter_client, matched, node_key, wall_timer
 
 __all__ = ["PlantMode"]
 
@@ -60,8 +60,7 @@ class PlantMode:
         ``command_pub`` and ``state_pub`` first.
         """
         node = self._node
-        if wait_for and not all(reaches_all(node, pub, wait_for)
-                                for pub in (command_pub, state_pub)):
+        if wait_for and not self._reaches(wait_for, (command_pub, state_pub)):
             return False
         senders = node.get_publishers_info_by_topic(self._topic)
         plant = (senders[0].node_namespace, senders[0].node_name) if senders else None
@@ -71,6 +70,18 @@ class PlantMode:
             subscribers = node.get_subscriptions_info_by_topic(command_pub.topic_name)
             self.reached = command_pub.get_subscription_count() >= len(subscribers)
         return self.reached
+
+    def _reaches(self, wait_for: tuple, publishers: tuple) -> bool:
+        """Each node of ``wait_for`` is matched on one of ``publishers`` at least (a recorder
+        of a few topics may take only one of them), and each publisher reaches every
+        subscriber its topic shows, if it shows any."""
+        node = self._node
+        for name in wait_for:
+            key = node_key(node, name)
+            if not any(matched(node, pub, needs=key) for pub in publishers):
+                return False
+        return all(matched(node, pub) or not node.get_subscriptions_info_by_topic(pub.topic_name)
+                   for pub in publishers)
 
     def ask(self) -> None:
         """Ask every sender of the states not asked yet (a killed one lingers in discovery for

@@ -50,7 +50,7 @@ import numpy as np
 
 __all__ = ["Metrics", "StepResponse", "compute", "detect_steps", "step_responses",
            "tracking_error", "total_variation_rate", "high_frequency_share", "high_frequency",
-           "time_above", "disturbance", "P0", "UNITS"]
+           "time_above", "disturbance", "power_spectrum", "P0", "UNITS"]
 
 #: Initial muscle pressure of Table 2 [kPa]: |ΔP| above it means a negative absolute pressure.
 P0 = 400.0
@@ -193,14 +193,24 @@ def high_frequency(t, x, cutoff: float = 10.0, settle: float = 0.0,
     """
     t, x = np.asarray(t, float), np.asarray(x, float)
     mask = t >= settle
-    t, x = t[mask], x[mask]
-    n = len(x)
-    if n < 8:
+    if np.count_nonzero(mask) < 8:
         return math.nan, math.nan
-    dt = float(np.median(np.diff(t)))
-    variance = float(np.var(x))
+    variance = float(np.var(x[mask]))
     if variance == 0.0:
         return 0.0, 0.0
+    freqs, power, window = _welch(t[mask], x[mask], segment)
+    length = len(window)
+    # Parseval: Σ (x w)² = Σ_k power_k / L, and Σ (x w)² ≈ mean square · Σ w².
+    mean_square = float(power[:, freqs > cutoff].sum(axis=1).mean()
+                        / length / np.sum(window * window))
+    return mean_square / variance, math.sqrt(mean_square)
+
+
+def _welch(t: np.ndarray, x: np.ndarray, segment: float):
+    """(frequencies [Hz], one-sided power of each segment, the window) of Welch's method as
+    :func:`high_frequency` describes it, on at least 8 samples taken as uniform."""
+    n = len(x)
+    dt = float(np.median(np.diff(t)))
     length = min(n, max(8, round(segment / dt)))
     hop = max(1, length // 2)
     starts = np.arange(0, n - length + 1, hop)
@@ -211,11 +221,26 @@ def high_frequency(t, x, cutoff: float = 10.0, settle: float = 0.0,
     window = np.hanning(length)
     power = np.abs(np.fft.rfft(pieces * window, axis=1)) ** 2
     power[:, 1:(length + 1) // 2] *= 2.0  # both halves of the spectrum; not 0 or Nyquist
-    freqs = np.fft.rfftfreq(length, dt)
-    # Parseval: Σ (x w)² = Σ_k power_k / L, and Σ (x w)² ≈ mean square · Σ w².
-    mean_square = float(power[:, freqs > cutoff].sum(axis=1).mean()
-                        / length / np.sum(window * window))
-    return mean_square / variance, math.sqrt(mean_square)
+    return np.fft.rfftfreq(length, dt), power, window
+
+
+def power_spectrum(t, x, settle: float = 0.0,
+                   segment: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided power spectral density of x over t ≥ ``settle``, by the Welch's method of
+    :func:`high_frequency`.
+
+    Returns
+    -------
+    (frequencies [Hz], density [unit of x squared per Hz]) : tuple of arrays
+        Empty for fewer than 8 samples.
+    """
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    mask = t >= settle
+    if np.count_nonzero(mask) < 8:
+        return np.array([]), np.array([])
+    freqs, power, window = _welch(t[mask], x[mask], segment)
+    dt = float(np.median(np.diff(t[mask])))
+    return freqs, power.mean(axis=0) * dt / np.sum(window * window)
 
 
 def high_frequency_share(t, x, cutoff: float = 10.0, settle: float = 0.0) -> float:
