@@ -21,7 +21,7 @@ import zstandard
 
 from pam_arm_bag.errors import CorruptBagError
 
-__all__ = ["file_messages"]
+__all__ = ["records", "file_messages"]
 
 _MAGIC = b"\x89MCAP0\r\n"
 _RECORD = struct.Struct("<BQ")
@@ -56,10 +56,9 @@ def _chunk_records(body: memoryview, path: Path, at: int) -> bytes:
     return records
 
 
-def file_messages(path: Path, channels: set[int] | None) -> Iterator[tuple[int, int, int, int,
-                                                                           bytes]]:
-    """(channel id, sequence, log time, publish time, data) of each message in ``path``, in
-    file order; only those of ``channels`` (all when None).
+def records(path: Path) -> Iterator[bytes]:
+    """The records of ``path``'s data section, in file order: each chunk's decompressed and
+    CRC-checked, a record outside a chunk as it stands (with its opcode and length).
 
     Raises :class:`CorruptBagError` at a chunk whose bytes do not check out.
     """
@@ -77,18 +76,28 @@ def file_messages(path: Path, channels: set[int] | None) -> Iterator[tuple[int, 
                                   f"past the end of the file")
         if op == _CHUNK_OP:
             try:
-                records = _chunk_records(view[body_at:pos], path, body_at)
+                yield _chunk_records(view[body_at:pos], path, body_at)
             except CorruptBagError:
                 raise
             except Exception as exc:  # whatever the decompressor met
                 raise CorruptBagError(f"{path}: the chunk at byte {body_at} is damaged ({exc}): "
                                       f"run 'pam-arm bag reindex' to recover the others"
                                       ) from None
-            yield from _messages(records, channels)
         elif op == _MESSAGE_OP:
-            yield from _messages(bytes(view[pos - length - _RECORD.size:pos]), channels)
+            yield bytes(view[body_at - _RECORD.size:pos])
         elif op in (_DATA_END_OP, _FOOTER_OP):
             return
+
+
+def file_messages(path: Path, channels: set[int] | None) -> Iterator[tuple[int, int, int, int,
+                                                                           bytes]]:
+    """(channel id, sequence, log time, publish time, data) of each message in ``path``, in
+    file order; only those of ``channels`` (all when None).
+
+    Raises :class:`CorruptBagError` at a chunk whose bytes do not check out.
+    """
+    for block in records(path):
+        yield from _messages(block, channels)
 
 
 def _messages(records: bytes, channels: set[int] | None) -> Iterator[tuple]:
