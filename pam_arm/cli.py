@@ -127,11 +127,14 @@ def cmd_params(args) -> int:
 
 
 def cmd_bag(args) -> int:
-    from pam_arm_bag import BagError, info, reindex
+    from pam_arm_bag import BagError, BagReader, info, reindex
 
     try:
         if args.action == "info":
-            print(info(Path(args.path)))
+            with BagReader(Path(args.path)) as reader:
+                damaged = reader.damaged_chunks()
+            print(info(Path(args.path), damaged))
+            return 1 if damaged else 0
         else:
             print(reindex(Path(args.path)))
     except BagError as exc:

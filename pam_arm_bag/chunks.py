@@ -14,14 +14,26 @@ from __future__ import annotations
 import struct
 import zlib
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, NamedTuple
 
 import lz4.frame
 import zstandard
 
 from pam_arm_bag.errors import CorruptBagError
 
-__all__ = ["records", "file_messages"]
+__all__ = ["records", "file_messages", "Damaged", "damaged_chunks", "LOST_RECORD"]
+
+#: The MCAP metadata record in which reindex keeps the log times of the chunks it passed
+#: over as damaged: ``spans``, a JSON list of [first, last] log times [ns].
+LOST_RECORD = "pam_arm_lost"
+
+
+class Damaged(NamedTuple):
+    """A chunk whose bytes do not check out: where it is, and the log times it held [ns]."""
+
+    offset: int  #: byte offset of the chunk record in its file
+    start: int  #: its first and last message's log time [ns]
+    end: int
 
 _MAGIC = b"\x89MCAP0\r\n"
 _RECORD = struct.Struct("<BQ")
@@ -50,17 +62,30 @@ def _chunk_records(body: memoryview, path: Path, at: int) -> bytes:
     (n,) = struct.unpack_from("<Q", body, pos)
     records = _decompress(compression, bytes(body[pos + 8:pos + 8 + n]), size)
     if len(records) != size or (crc and zlib.crc32(records) != crc):
-        raise CorruptBagError(
-            f"{path}: the chunk at byte {at} (log times {start}-{end} ns) is damaged "
-            f"(crc validation failed): run 'pam-arm bag reindex' to recover the others")
+        raise ValueError(f"log times {start}-{end} ns; crc validation failed")
     return records
 
 
-def records(path: Path) -> Iterator[bytes]:
+def _damaged_error(path: Path, at: int, exc: Exception) -> CorruptBagError:
+    return CorruptBagError(f"{path}: the chunk at byte {at - _RECORD.size} is damaged ({exc}): "
+                           f"run 'pam-arm bag reindex' to recover the others")
+
+
+def damaged_chunks(path: Path) -> list[Damaged]:
+    """Every chunk of ``path`` whose bytes do not check out (each chunk is decompressed and
+    its CRC checked: about the cost of reading the file once)."""
+    found: list[Damaged] = []
+    for _ in records(path, found):
+        pass
+    return found
+
+
+def records(path: Path, damaged: list[Damaged] | None = None) -> Iterator[bytes]:
     """The records of ``path``'s data section, in file order: each chunk's decompressed and
     CRC-checked, a record outside a chunk as it stands (with its opcode and length).
 
-    Raises :class:`CorruptBagError` at a chunk whose bytes do not check out.
+    A chunk whose bytes do not check out raises :class:`CorruptBagError`, or, given a list
+    ``damaged``, is appended to it and passed over.
     """
     data = Path(path).read_bytes()
     if not data.startswith(_MAGIC):
@@ -76,13 +101,14 @@ def records(path: Path) -> Iterator[bytes]:
                                   f"past the end of the file")
         if op == _CHUNK_OP:
             try:
-                yield _chunk_records(view[body_at:pos], path, body_at)
-            except CorruptBagError:
-                raise
-            except Exception as exc:  # whatever the decompressor met
-                raise CorruptBagError(f"{path}: the chunk at byte {body_at} is damaged ({exc}): "
-                                      f"run 'pam-arm bag reindex' to recover the others"
-                                      ) from None
+                block = _chunk_records(view[body_at:pos], path, body_at)
+            except Exception as exc:  # a CRC that fails, or whatever the decompressor met
+                if damaged is None:
+                    raise _damaged_error(path, body_at, exc) from None
+                start, end = struct.unpack_from("<QQ", data, body_at)
+                damaged.append(Damaged(body_at - _RECORD.size, start, end))
+                continue
+            yield block
         elif op == _MESSAGE_OP:
             yield bytes(view[body_at - _RECORD.size:pos])
         elif op in (_DATA_END_OP, _FOOTER_OP):

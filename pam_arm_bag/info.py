@@ -69,10 +69,23 @@ def _parameter_rows(reader: BagReader) -> list[str]:
     return rows
 
 
-def info(path: str | os.PathLike) -> str:
+def _damage_rows(reader: BagReader, damaged: list) -> list[str]:
+    rows = [f"{path.name}: the chunk at byte {d.offset} (log times {d.start / 1e9:.3f}-"
+            f"{d.end / 1e9:.3f} s) fails its check: run 'pam-arm bag reindex' to recover the "
+            f"others" for path, d in damaged]
+    rows += [f"log times {start / 1e9:.3f}-{end / 1e9:.3f} s: a damaged chunk that reindex "
+             f"passed over" for start, end in reader.lost_spans()]
+    return rows
+
+
+def info(path: str | os.PathLike, damaged: list | None = None) -> str:
     """A text summary of a bag in the layout of ``ros2 bag info``, plus the stored
-    parameters and the QoS of each topic."""
+    parameters, the QoS of each topic, and what is damaged or lost.
+
+    ``damaged`` is :meth:`BagReader.damaged_chunks`'s answer when the caller has it already
+    (None: every chunk is checked here)."""
     with BagReader(path) as reader:
+        damaged = reader.damaged_chunks() if damaged is None else damaged
         lines = [_field("Files", (str(p.name) for p in reader.files)),
                  _field("Bag size", _format_size(reader.size)),
                  _field("Storage id", "mcap"),
@@ -89,6 +102,9 @@ def info(path: str | os.PathLike) -> str:
         qos_rows = _qos_rows(topics)
         if qos_rows:
             lines.append(_field("Offered QoS", qos_rows))
+        damage_rows = _damage_rows(reader, damaged)
+        if damage_rows:
+            lines.append(_field("Damaged", damage_rows))
         parameter_rows = _parameter_rows(reader)
         if parameter_rows:
             lines.append(_field("Parameters", parameter_rows))

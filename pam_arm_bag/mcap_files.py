@@ -21,6 +21,7 @@ from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Sch
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC, CompressionType, Writer
 
+from pam_arm_bag.chunks import Damaged
 from pam_arm_bag.errors import (
     BagNotFoundError,
     CorruptBagError,
@@ -108,20 +109,33 @@ class _Whole:
         return data
 
 
-def complete_records(path: Path) -> Iterator[tuple[Any, list | None, int]]:
+def complete_records(path: Path, damaged: list | None = None
+                     ) -> Iterator[tuple[Any, list | None, int]]:
     """``(record, records in it, end offset)`` of each record from the header on that is
     complete and valid (a chunk: decompressed, its CRC checked, its records parsed; the others
-    get None), up to the data end or the first one that is not: what a killed writer left."""
+    get None), up to the data end or the first one that is not: what a killed writer left.
+
+    Given a list ``damaged``, a chunk whose record is whole but whose bytes do not check out
+    is appended to it (a :class:`pam_arm_bag.chunks.Damaged`) and passed over instead.
+    """
     with open(path, "rb") as f:
         records = StreamReader(_Whole(f), emit_chunks=True).records
         while True:
+            offset = f.tell()
             try:
                 record = next(records)
-                inner = None
-                if isinstance(record, Chunk):
-                    inner = breakup_chunk(record, validate_crc=True)
             except Exception:  # the end, cut off, or damaged (any decoder's error): stop there
                 return
+            inner = None
+            if isinstance(record, Chunk):
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception:  # a CRC that fails, or whatever the decompressor met
+                    if damaged is None:
+                        return
+                    damaged.append(Damaged(offset, record.message_start_time,
+                                           record.message_end_time))
+                    continue
             if isinstance(record, (DataEnd, Footer)):
                 return
             yield record, inner, f.tell()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import heapq
+import json
 import itertools
 import os
 from pathlib import Path
@@ -21,7 +22,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap.records import Message
 
-from pam_arm_bag.chunks import file_messages
+from pam_arm_bag.chunks import LOST_RECORD, Damaged, damaged_chunks, file_messages
 from pam_arm_bag.errors import (
     BagNotFoundError,
     CorruptBagError,
@@ -229,6 +230,18 @@ class BagReader:
         """Every stored parameter snapshot, in the order they were taken."""
         return [snapshot_from_record(values) for name, values in self.records
                 if name == PARAMETERS_RECORD]
+
+    def damaged_chunks(self) -> list[tuple[Path, Damaged]]:
+        """(file, chunk) of every chunk whose bytes do not check out (each is decompressed
+        and its CRC checked: about the cost of reading the bag once)."""
+        return [(f.path, d) for f in self._files if f.complete for d in damaged_chunks(f.path)]
+
+    def lost_spans(self) -> list[tuple[int, int]]:
+        """The [first, last] log times [ns] of the chunks that ``pam-arm bag reindex``
+        passed over as damaged, in time order."""
+        spans = [tuple(span) for name, values in self.records if name == LOST_RECORD
+                 for span in json.loads(values.get("spans", "[]"))]
+        return sorted(spans)
 
     def parameters(self) -> dict[str, dict]:
         """Node (fully qualified name) → its latest parameters."""

@@ -1,7 +1,10 @@
-"""Recovering a bag after its recorder was killed: :func:`reindex`. No ROS here.
+"""Recovering a bag after its recorder was killed, or a chunk was damaged: :func:`reindex`.
+No ROS here.
 
 A killed recorder leaves an MCAP file with no summary, no footer and no ``metadata.yaml``;
-:func:`reindex` rebuilds a readable bag from every complete chunk, keeping the damaged file.
+a flipped bit on a disk leaves a chunk whose CRC fails. :func:`reindex` rebuilds a readable
+bag from every complete, valid chunk, keeping the damaged file, and writes the log times the
+bad chunks held into the bag (:data:`pam_arm_bag.chunks.LOST_RECORD`), where the reader and ``bag info`` say them.
 """
 
 from __future__ import annotations
@@ -10,7 +13,11 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+import json
+
 from mcap.records import Channel, Message, Metadata, Schema
+
+from pam_arm_bag.chunks import LOST_RECORD, Damaged, damaged_chunks
 
 from pam_arm_bag.errors import BagExistsError, BagNotFoundError, EmptyBagError
 from pam_arm_bag.mcap_files import (
@@ -37,14 +44,17 @@ class ReindexResult:
     chunks: int  #: complete chunks recovered from damaged files
     discarded_bytes: int  #: bytes at the end of damaged files that held nothing complete
     metadata_written: bool = True  #: False for a bare .mcap beside other files
+    lost: tuple = ()  #: the damaged chunks passed over (:class:`pam_arm_bag.chunks.Damaged`)
 
     def __str__(self) -> str:
         if not self.rebuilt:
             what = "metadata.yaml rewritten" if self.metadata_written else "nothing to do"
             return f"{self.folder}: every file was complete; {what} ({self.messages} messages)"
         kept = ", ".join(p.name for p in self.kept)
+        lost = "".join(f"; lost a damaged chunk of log times {d.start / 1e9:.3f}-"
+                       f"{d.end / 1e9:.3f} s" for d in self.lost)
         return (f"{self.folder}: recovered {self.messages} messages from {self.chunks} complete "
-                f"chunks; {self.discarded_bytes} bytes at the end held nothing complete; "
+                f"chunks; {self.discarded_bytes} bytes at the end held nothing complete{lost}; "
                 f"damaged original kept as {kept}")
 
 
@@ -70,18 +80,20 @@ def reindex(path: str | os.PathLike) -> ReindexResult:
         raise EmptyBagError(f"{folder}: no .mcap file in this folder: nothing to reindex")
     rebuilt, kept = [], []
     chunks = discarded = 0
+    lost: list[Damaged] = []
     for file in files:
         found = read_mcap(file, allow_truncated=True)
-        if found.complete:
+        if found.complete and not damaged_chunks(file):
             continue
         damaged = file.with_name(file.name + ".damaged")
         if damaged.exists():
             raise BagExistsError(f"{damaged} already exists: an earlier reindex kept it; move "
                                  f"it away first")
         os.rename(file, damaged)
-        n_chunks, used = _rebuild(damaged, file, found.library)
+        n_chunks, used = _rebuild(damaged, file, found, lost)
         chunks += n_chunks
-        discarded += found.size - used
+        if not found.complete:  # a complete file's summary is written anew, not lost
+            discarded += found.size - used
         rebuilt.append(file)
         kept.append(damaged)
     with BagReader(path) as reader:
@@ -98,15 +110,20 @@ def reindex(path: str | os.PathLike) -> ReindexResult:
         if yaml_path.exists() and not (folder / "metadata.yaml.orig").exists():
             os.replace(yaml_path, folder / "metadata.yaml.orig")
         write_metadata_yaml(folder, node)
-    return ReindexResult(folder, rebuilt, kept, messages, chunks, discarded, is_bag_folder)
+    return ReindexResult(folder, rebuilt, kept, messages, chunks, discarded, is_bag_folder,
+                         tuple(lost))
 
 
-def _rebuild(damaged: Path, target: Path, library: str) -> tuple[int, int]:
-    """Write ``target`` from what is complete in ``damaged``. Returns (chunks recovered,
-    bytes of ``damaged`` that were used)."""
-    file, writer = start_mcap(target, library)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
+def _rebuild(damaged: Path, target: Path, found, lost: list[Damaged]) -> tuple[int, int]:
+    """Write ``target`` from what is complete and valid in ``damaged`` (``found``: what its
+    summary or data section declared), the chunks passed over appended to ``lost``. Returns
+    (chunks recovered, bytes of ``damaged`` that were used)."""
+    file, writer = start_mcap(target, found.library)
+    # A complete file's summary declares every schema and channel, also those first written
+    # in a chunk that is now lost.
+    schemas: dict[int, Schema] = dict(found.schemas) if found.complete else {}
+    channels: dict[int, Channel] = dict(found.channels) if found.complete else {}
+    passed: list[Damaged] = []
     schema_ids: dict[int, int] = {}  # id in damaged → id in target
     channel_ids: dict[int, int] = {}
 
@@ -121,7 +138,7 @@ def _rebuild(damaged: Path, target: Path, library: str) -> tuple[int, int]:
         return channel_ids[cid]
 
     n_chunks = used = 0
-    for record, inner, end in complete_records(damaged):
+    for record, inner, end in complete_records(damaged, passed):
         found = inner if inner is not None else [record]
         for r in found:
             if isinstance(r, Schema):
@@ -142,5 +159,8 @@ def _rebuild(damaged: Path, target: Path, library: str) -> tuple[int, int]:
         used = end
     for cid in channels:  # channels declared but never used still belong in the bag
         channel_id(cid)
+    if passed:
+        writer.add_metadata(LOST_RECORD, {"spans": json.dumps([[d.start, d.end] for d in passed])})
+        lost += passed
     finish_mcap(file, writer)
     return n_chunks, used

@@ -18,7 +18,8 @@ the newest reference, the newest reference stamped at or before the step is take
 With ``plant_state`` in the bag, q and q̇ are the truth it carries, ``joint_states`` gives
 ``q_measured``/``qdot_measured``, and ``plant_state`` gives the ΔP_a acting, the muscle
 pressures and the saturation flag. Without it (a real rig), q and q̇ are what the sensors
-measured and :attr:`Run.truth` is False.
+measured and :attr:`Run.truth` is False. A bag that ``pam-arm bag reindex`` recovered around
+a damaged chunk names the log times it lost (:attr:`Run.lost`).
 
 ``applied`` (the ΔP the plant held over each step, after refusal, delay and clip) is rebuilt
 from ``delta_p`` with the plant's own rules (:class:`pam_arm_sim.plant.Plant`, from the stored
@@ -236,6 +237,7 @@ def read_run(path: str | os.PathLike, namespace: str | None = None) -> Run:
         names = run_topics(reader.topics, namespace)
         got = _read(reader, names)
         stored = reader.parameters()
+        lost = tuple((start / 1e9, end / 1e9) for start, end in reader.lost_spans())
     ns = names[JOINT_STATES].rsplit("/", 1)[0]
     parameters = _parameters(stored, ns or "/")
     if not got["states"]:
@@ -249,7 +251,7 @@ def read_run(path: str | os.PathLike, namespace: str | None = None) -> Run:
         raise NotARunError(f"{path}: no controlled step: not a pam-arm run")
     _join_truth(run, got)
     return Run(**run, applied=_applied(run["delta_p"], parameters.get(PLANT_NODE, {})),
-               parameters=parameters)
+               parameters=parameters, lost=lost)
 
 
 def _join_inputs(steps: list[int], got: dict) -> dict[str, np.ndarray]:

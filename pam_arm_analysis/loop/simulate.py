@@ -157,6 +157,8 @@ class Run:
     saturated: np.ndarray = field(default=None)  #: 1 where the valves clipped ΔP (plant_state)
     #: the muscle pressures P_b, P_t [kPa] at t_k, shape (N, 2) (plant_state)
     pressures: np.ndarray = field(default=None)
+    #: the spans of log time [s] a damaged chunk of the bag took with it (first, last)
+    lost: tuple = ()
 
     @property
     def dt(self) -> float:

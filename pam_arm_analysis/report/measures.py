@@ -149,6 +149,8 @@ def measure(name: str, run: Run, source: str = "") -> RunMeasures:
     notes = []
     if run.t[0] > 0.5 * (run.t[1] - run.t[0]) + 1e-9:
         notes.append(f"recorded from the middle of a run: analysed from t = {run.t[0]:g} s")
+    notes += [f"lost t = {start:g}-{end:g} s with a damaged chunk (recovered around by "
+              f"pam-arm bag reindex)" for start, end in run.lost]
     if not run.truth:
         notes.append("no plant_state in the bag: errors are scored on the measured q")
     return RunMeasures(name=name, source=source, scored_on="truth" if run.truth else "measured",

@@ -64,10 +64,12 @@ def test_reindex_of_a_complete_bag_rewrites_the_same_metadata(tmp_path, samples)
     assert (folder / "metadata.yaml.orig").read_text() == written
 
 
-def test_a_chunk_with_a_bad_crc_ends_the_recovery(tmp_path, samples):
+def test_a_chunk_with_a_bad_crc_is_passed_over_and_named(tmp_path, samples):
     folder = tmp_path / "bitrot"
     crashed_bag(samples, folder)
     path = folder / "bitrot_0.mcap"
+    with BagReader(folder, allow_truncated=True) as reader:
+        before = reader.message_count  # what the crash left complete
     data = bytearray(path.read_bytes())
     with open(path, "rb") as f:
         offsets = []
@@ -80,5 +82,8 @@ def test_a_chunk_with_a_bad_crc_ends_the_recovery(tmp_path, samples):
     second = data.find(offsets[1].data)
     data[second + len(offsets[1].data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
-    first = sum(isinstance(r, Message) for r in breakup_chunk(offsets[0]))
-    assert reindex(folder).messages == first
+    bad = sum(isinstance(r, Message) for r in breakup_chunk(offsets[1], validate_crc=False))
+    result = reindex(folder)
+    assert result.messages == before - bad
+    assert [(d.start, d.end) for d in result.lost] == [
+        (offsets[1].message_start_time, offsets[1].message_end_time)]
