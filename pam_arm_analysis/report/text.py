@@ -11,10 +11,12 @@ __all__ = ["markdown", "best"]
 
 
 def best(runs: list[RunMeasures], key: str) -> str | None:
-    """The name of the run with the lowest value of metric ``key`` (None if no run has one,
-    or with a single run); ties go to the first."""
+    """The name of the run with the lowest value of metric ``key``; None with a single run,
+    when no run has a value, or when every run has the same (no run is better); a tie for
+    the lowest goes to the first."""
     have = [(m.values[key].value, i) for i, m in enumerate(runs) if m.values[key].value is not None]
-    if len(runs) < 2 or not have:
+    if len(runs) < 2 or not have or (len(have) == len(runs)
+                                     and len({value for value, _ in have}) == 1):
         return None
     return runs[min(have)[1]].name
 

@@ -263,3 +263,16 @@ def test_a_folder_of_other_files_is_not_written_into(tmp_path):
     with pytest.raises(ReportError, match="holds other files"):
         report([BAGS / "sample"], out)
     assert [p.name for p in out.iterdir()] == ["notes.txt"]
+
+
+def test_the_best_run_of_a_metric():
+    from pam_arm_analysis.report.measures import RunMeasures, Value
+    from pam_arm_analysis.report.text import best
+
+    def run_(name, value):
+        return RunMeasures(name, "", "truth", 0.0, 1.0, 0.5, {"x": Value(value, "s")}, ())
+
+    assert best([run_("a", 1.0), run_("b", 0.5), run_("c", 0.5)], "x") == "b"
+    assert best([run_("a", 0.0), run_("b", 0.0)], "x") is None  # no run is better
+    assert best([run_("a", None), run_("b", 2.0)], "x") == "b"
+    assert best([run_("a", 1.0)], "x") is None
