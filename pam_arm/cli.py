@@ -6,7 +6,8 @@
     pam-arm status   every node's /diagnostics, once
     pam-arm simulate the closed loop offline, no ROS: metrics of one run
     pam-arm demo     the paper's four runs through the graph, recorded, and the report
-    pam-arm report   the report from recorded bags
+    pam-arm report   any recorded runs measured and drawn, side by side
+    pam-arm paper    the paper reproduced from its four runs (claims, figures, studies)
     pam-arm params   the path of a ready-made parameter file (the paper's runs)
     pam-arm bag      info / reindex a bag
     pam-arm replay   a bag onto the graph (pam-arm-replay); with --live, to Foxglove
@@ -28,12 +29,12 @@ from pam_arm.commands import (
     cmd_param,
     cmd_params,
     cmd_replay,
-    cmd_report,
     cmd_run,
     cmd_simulate,
     cmd_status,
 )
 from pam_arm.node_parameters import UsageError
+from pam_arm.report_commands import paper_parser, report_parser
 from pam_arm_common.names import LAWS, MODES, PROFILES
 from pam_arm_common.usage import Parser
 
@@ -193,13 +194,6 @@ def _demo_parser(sub) -> None:
     p.set_defaults(func=cmd_demo)
 
 
-def _report_parser(sub) -> None:
-    p = sub.add_parser("report", help="the report (metrics, claims, figures) from bags")
-    p.add_argument("bags", nargs="+", help="bag folders of pam-arm runs")
-    p.add_argument("--output", default="report", help="report folder")
-    p.set_defaults(func=cmd_report)
-
-
 def _params_parser(sub) -> None:
     p = sub.add_parser("params", help="path of a ready-made parameter file of the paper's runs")
     p.add_argument("name", nargs="?", help="csmc_sines, sta_sines, csmc_steps or sta_steps")
@@ -251,7 +245,7 @@ def _tune_parser(sub) -> None:
 
 #: The subcommands, in the order of ``pam-arm --help``.
 SUBCOMMANDS = (_run_parser, _status_parser, _param_parser, _lifecycle_parser, _simulate_parser,
-               _demo_parser, _report_parser, _params_parser, _bag_parser, _replay_parser,
+               _demo_parser, report_parser, paper_parser, _params_parser, _bag_parser, _replay_parser,
                _sweep_parser, _tune_parser)
 
 

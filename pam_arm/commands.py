@@ -23,7 +23,7 @@ from pam_arm_common.names import (
     REFERENCE_NODE,
 )
 
-__all__ = ["cmd_run", "cmd_param", "cmd_lifecycle", "cmd_simulate", "cmd_demo", "cmd_report",
+__all__ = ["cmd_run", "cmd_param", "cmd_lifecycle", "cmd_simulate", "cmd_demo",
            "cmd_status", "cmd_params", "cmd_bag", "cmd_replay"]
 
 
@@ -148,16 +148,6 @@ def cmd_demo(args) -> int:
     return demo(Path(args.output), processes=args.processes)
 
 
-def cmd_report(args) -> int:
-    from pam_arm_analysis.loop.runs import read_run
-    from pam_arm_analysis.paper.report import reproduce
-
-    runs = {Path(b).name: read_run(Path(b)) for b in args.bags}
-    out = reproduce(Path(args.output), runs=runs, progress=print)
-    print(f"report: {out}")
-    return 0
-
-
 def cmd_status(args) -> int:
     from pam_arm.status import status_command
 
@@ -178,12 +168,14 @@ def cmd_params(args) -> int:
 
 
 def cmd_bag(args) -> int:
-    from pam_arm_bag import info, reindex
+    from pam_arm_bag import BagReader, info, reindex
 
     if args.action == "info":
-        print(info(Path(args.path)))
-    else:
-        print(reindex(Path(args.path)))
+        with BagReader(Path(args.path)) as reader:
+            damaged = reader.damaged_chunks()
+        print(info(Path(args.path), damaged))
+        return 1 if damaged else 0  # a damaged chunk is said in the text, and by the code
+    print(reindex(Path(args.path)))
     return 0
 
 
