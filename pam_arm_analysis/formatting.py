@@ -4,11 +4,12 @@ degrees, markdown tables, progress lines. No ROS here."""
 from __future__ import annotations
 
 import math
+import time
 from typing import Callable
 
 from pam_arm_common.names import LAWS
 
-__all__ = ["Progress", "quiet", "LABEL", "DEG", "fmt", "table"]
+__all__ = ["Progress", "quiet", "ticker", "LABEL", "DEG", "fmt", "table"]
 
 #: Where the report's progress lines go (e.g. ``print``).
 Progress = Callable[[str], None]
@@ -22,6 +23,20 @@ DEG = 180.0 / math.pi
 def quiet(message: str) -> None:
     """A :data:`Progress` that says nothing: the default of every ``progress``."""
     del message
+
+
+def ticker(progress: Progress, what: str, every: float = 1.0) -> Callable[[int, int], None]:
+    """A ``progress(k, n)`` for the simulators that tells ``progress`` how far ``what`` is,
+    at most once per ``every`` seconds of wall time, so that short runs stay quiet."""
+    last = [time.perf_counter()]
+
+    def tick(k: int, n: int) -> None:
+        now = time.perf_counter()
+        if now - last[0] >= every:
+            last[0] = now
+            progress(f"{what}: {100 * k // n:3d} %")
+
+    return tick
 
 
 def fmt(x: float, digits: int = 3) -> str:

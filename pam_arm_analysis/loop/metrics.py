@@ -54,11 +54,9 @@ __all__ = ["Metrics", "StepResponse", "compute", "detect_steps", "step_responses
            "tracking_error", "total_variation_rate", "high_frequency_share", "high_frequency",
            "time_above", "disturbance", "P0", "SETTLE", "UNITS"]
 
-#: Initial muscle pressure P0 of Table 2 [kPa] (P0b and P0t are equal): |ΔP| above it means
-#: a negative absolute pressure.
+#: P0 of Table 2 [kPa] (P0b = P0t): |ΔP| above it means a negative absolute pressure.
 P0 = TABLE_2.P0b
-#: Tracking and spectra are measured from this time on [s], so that the reaching phase from
-#: q0 = 1 rad does not dominate the figure of the tracking itself.
+#: Tracking and spectra over t ≥ SETTLE [s] by default ("Tracking" above says why).
 SETTLE = 10.0
 
 

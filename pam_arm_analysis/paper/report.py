@@ -8,10 +8,12 @@ and writes a folder with ``report.md``, ``metrics.json`` and PNG figures. Every 
 the report comes from :mod:`pam_arm_analysis.loop.metrics`; every verdict is decided from those numbers
 by a rule written beside it, so a change in the numerics changes the verdicts with it.
 
-The parts: the runs and their measurements (:mod:`pam_arm_analysis.paper.study`), the claims
-(:mod:`pam_arm_analysis.paper.claims`), the figures (:mod:`pam_arm_analysis.paper.figures`) and the delay
-study (:mod:`pam_arm_analysis.paper.studies.delay_study`); this module writes them out, the report one
-function per section (:data:`SECTIONS`).
+The parts: the runs and their measurements (:mod:`pam_arm_analysis.paper.study`), the
+claims (:mod:`pam_arm_analysis.paper.claims`), the figures
+(:mod:`pam_arm_analysis.paper.figures`) and the side studies
+(:mod:`pam_arm_analysis.paper.studies`: delay, robustness maps, rig), each a
+:class:`~pam_arm_analysis.paper.sections.Section`; this module writes them out, the report one function per part
+(:data:`PARTS`).
 """
 
 from __future__ import annotations
@@ -19,22 +21,19 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from itertools import chain
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
-from pam_arm_analysis.paper.studies import delay_study, rig_report, rig_study, robustness, robustness_text
-from pam_arm_analysis.paper.claims import Claim, claims
-from pam_arm_analysis.paper.studies.delay_study import DelayStudy
-from pam_arm_analysis.paper.figures import figures
 from pam_arm_analysis.formatting import LABEL, Progress, fmt, quiet, table
 from pam_arm_analysis.loop.metrics import Metrics
-from pam_arm_analysis.paper.studies.rig_study import RigStudy
-from pam_arm_analysis.paper.studies.robustness import RobustnessMaps
 from pam_arm_analysis.loop.simulate import Run
+from pam_arm_analysis.paper.claims import Claim, claims
+from pam_arm_analysis.paper.figures import figures
+from pam_arm_analysis.paper.sections import STUDIES, Section
 from pam_arm_analysis.paper.study import (
     MONTE_CARLO_RUNS,
     STA_BOUND,
@@ -47,23 +46,19 @@ from pam_arm_analysis.paper.study import (
 )
 from pam_arm_common.names import CONTROLLER_NODE, PLANT_NODE
 
-__all__ = ["reproduce", "markdown", "Contents", "SECTIONS"]
+__all__ = ["reproduce", "markdown", "Contents", "PARTS"]
 
 
 @dataclass
 class Contents:
-    """What the report states: the study, its claims, the figures and the delay study."""
+    """What the report states: the study, its claims, the figures and the side studies."""
 
     study: Study
     claims: list[Claim]  #: in the report's order
     pictures: list[Path]  #: the figures' files, in order; empty if not drawn
-    delay: DelayStudy | None  #: None without the delay section
-    delay_picture: str | None  #: the delay figure's file name; None if not drawn
     wall_time: float  #: [s] to make all of it
-    maps: RobustnessMaps | None = None  #: None without the robustness maps
-    maps_pictures: dict | None = None  #: map name → figure file; None if not drawn
-    rig: RigStudy | None = None  #: None without the rig section
-    rig_pictures: tuple = ()  #: the rig figures' file stems; empty if not drawn
+    #: (section, its result, its figure files) of each side study, in the report's order
+    studies: list = field(default_factory=list)
 
 
 def _title(c: Contents) -> list[str]:
@@ -252,29 +247,22 @@ def _figures(c: Contents) -> list[str]:
     ]
 
 
-def _delays(c: Contents) -> list[str]:
-    return delay_study.markdown(c.delay, c.delay_picture) if c.delay is not None else []
+def _side_studies(c: Contents) -> list[str]:
+    return [line for section, result, pictures in c.studies
+            for line in section.markdown(result, pictures)]
 
 
-def _maps(c: Contents) -> list[str]:
-    return robustness_text.markdown(c.maps, c.maps_pictures) if c.maps is not None else []
-
-
-def _rig(c: Contents) -> list[str]:
-    return rig_report.markdown(c.rig, c.rig_pictures) if c.rig is not None else []
-
-
-#: The report's sections in order: each takes the Contents and returns its Markdown lines
-#: (none where the study lacks what the section states).
-SECTIONS: tuple[Callable[[Contents], list[str]], ...] = (
+#: The report's parts in order: each takes the Contents and returns its Markdown lines
+#: (none where the study lacks what the part states).
+PARTS: tuple[Callable[[Contents], list[str]], ...] = (
     _title, _settings, _metrics, _claims, _monte_carlo, _eq30_anyway, _departures, _figures,
-    _delays, _maps, _rig,
+    _side_studies,
 )
 
 
 def markdown(c: Contents) -> str:
-    """The text of ``report.md``: the sections of :data:`SECTIONS`, one after the other."""
-    return "\n".join(chain.from_iterable(section(c) for section in SECTIONS))
+    """The text of ``report.md``: the parts of :data:`PARTS`, one after the other."""
+    return "\n".join(chain.from_iterable(part(c) for part in PARTS))
 
 
 def _clean(value):
@@ -297,8 +285,7 @@ def reproduce(output: Path, runs: dict[str, Run] | None = None,
               progress: Progress | None = None, *, monte_carlo_runs: int = MONTE_CARLO_RUNS,
               seed: int = 0, extras: bool = True, draw: bool = True,
               monte_carlo_duration: float | None = None,
-              delays: bool | DelayStudy = True,
-              maps: bool | RobustnessMaps = True, rig: bool | RigStudy = True) -> Path:
+              sections: Sequence[Section] = STUDIES) -> Path:
     """Reproduce section 4 of the paper and write the report folder ``output``.
 
     Parameters
@@ -321,14 +308,11 @@ def reproduce(output: Path, runs: dict[str, Run] | None = None,
         Write the figures.
     monte_carlo_duration : float, optional
         Length of each Monte Carlo run [s]; by default the sines' 100 s.
-    delays : bool or pam_arm_analysis.paper.studies.delay_study.DelayStudy
-        Add the section on a transport delay of ΔP (about 20 s of runs), or take it made.
-    maps : bool or pam_arm_analysis.paper.studies.robustness.RobustnessMaps
-        Add the robustness maps (three sweeps, about 3 min on two cores; needs pyarrow, the
-        ``sweep`` extra), or take them made.
-    rig : bool or pam_arm_analysis.paper.studies.rig_study.RigStudy
-        Add the section on the rig beyond the paper (every law on every rig level, about
-        two minutes of runs on two cores), or take it made.
+    sections : sequence of Section
+        The side studies, in order, after the paper's parts: by default
+        :data:`~pam_arm_analysis.paper.sections.STUDIES` (the delay, the robustness maps, the
+        rig); a section made already (:meth:`~pam_arm_analysis.paper.sections.Section.made`)
+        is taken as it is.
 
     Returns
     -------
@@ -345,32 +329,18 @@ def reproduce(output: Path, runs: dict[str, Run] | None = None,
     if draw:
         progress("drawing the figures")
         pictures = figures(st, output)
-    delay = _delay_study(delays, st, progress)
-    delay_picture = delay_study.figure(delay, output).name if delay and draw else None
-    maps = robustness.study(progress=progress) if maps is True else maps or None
-    maps_pictures = robustness.figures(maps, output) if maps and draw else None
-    rig = rig_study.study(progress=progress) if rig is True else rig or None
-    rig_pictures = tuple(rig_report.figures(rig, output)) if rig and draw else ()
-    contents = Contents(st, found, pictures, delay, delay_picture,
-                        wall_time=time.perf_counter() - start, maps=maps,
-                        maps_pictures=maps_pictures, rig=rig, rig_pictures=rig_pictures)
+    made = []
+    for section in sections:
+        result = section.result if section.result is not None else section.run(st, progress)
+        made.append((section, result, section.figures(result, output) if draw else []))
+    contents = Contents(st, found, pictures, wall_time=time.perf_counter() - start,
+                        studies=made)
     (output / "metrics.json").write_text(json.dumps(_clean(_document(contents)), indent=2,
                                                     ensure_ascii=False) + "\n")
     report = output / "report.md"
     report.write_text(markdown(contents))
     progress(f"report written to {report} in {contents.wall_time:.0f} s")
     return report
-
-
-def _delay_study(delays: bool | DelayStudy, st: Study, progress: Progress) -> DelayStudy | None:
-    """The delay study of the report: None if ``delays`` is false, ``delays`` itself if it is
-    one already, else made, reusing the study's simulated undelayed runs for delay 0."""
-    if isinstance(delays, DelayStudy):
-        return delays
-    if not delays:
-        return None
-    undelayed = {n: r for n, r in st.runs.items() if st.sources.get(n) == "simulated"}
-    return delay_study.study(progress=progress, given=undelayed)
 
 
 def _document(c: Contents) -> dict:
@@ -388,10 +358,6 @@ def _document(c: Contents) -> dict:
         "claims": [asdict(row) for row in c.claims],
         "wall_time": c.wall_time,
     }
-    if c.delay is not None:
-        document["delay_study"] = c.delay.to_dict()
-    if c.maps is not None:
-        document["robustness_maps"] = c.maps.to_dict()
-    if c.rig is not None:
-        document["rig_study"] = c.rig.to_dict()
+    for section, result, _ in c.studies:
+        document[section.key] = result.to_dict()
     return document

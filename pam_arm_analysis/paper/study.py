@@ -11,12 +11,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.formatting import Progress, quiet
+from pam_arm_analysis.formatting import Progress, quiet, ticker
 from pam_arm_analysis.loop.metrics import Metrics, StepResponse
 from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS, Scenario
 from pam_arm_analysis.loop.simulate import Run, simulate, simulate_batch
@@ -66,24 +65,10 @@ def _extra_scenarios() -> dict[str, Scenario]:
     }
 
 
-def _ticker(progress: Progress, what: str, every: float = 1.0) -> Callable[[int, int], None]:
-    """A ``progress(k, n)`` for the simulators that tells ``progress`` how far ``what`` is,
-    at most once per ``every`` seconds of wall time, so that short runs stay quiet."""
-    last = [time.perf_counter()]
-
-    def tick(k: int, n: int) -> None:
-        now = time.perf_counter()
-        if now - last[0] >= every:
-            last[0] = now
-            progress(f"{what}: {100 * k // n:3d} %")
-
-    return tick
-
-
 def _run(name: str, scenario: Scenario, progress: Progress) -> Run:
     """One simulated run, telling ``progress`` how far it is and when it is done."""
     start = time.perf_counter()
-    run = simulate(scenario, progress=_ticker(progress, name))
+    run = simulate(scenario, progress=ticker(progress, name))
     progress(f"{name}: {len(run.t) * scenario.plant.dt:g} s simulated in "
              f"{time.perf_counter() - start:.1f} s")
     return run
@@ -137,7 +122,7 @@ def _monte_carlo(scenario: Scenario, runs: int, seed: int, duration: float | Non
             f"{n * scenario.plant.dt:g} s")
     start = time.perf_counter()
     batch = simulate_batch(scenario, runs=runs, seed=seed, settle=settle,
-                           progress=_ticker(progress, what))
+                           progress=ticker(progress, what))
     wall = time.perf_counter() - start
     progress(f"{what}: done in {wall:.1f} s")
     return {

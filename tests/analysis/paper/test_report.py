@@ -4,6 +4,7 @@ what its figures draw."""
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import json
 import math
 
@@ -12,13 +13,12 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.image import imread
 
-from pam_arm_analysis.paper import figures, report
-
+from pam_arm_analysis.formatting import DEG, fmt
 from pam_arm_analysis.loop import metrics
+from pam_arm_analysis.loop.metrics import P0
+from pam_arm_analysis.paper import figures, report, sections
 from pam_arm_analysis.paper import study as studies
 from pam_arm_analysis.paper.claims import CLAIMS, claims
-from pam_arm_analysis.formatting import DEG, fmt
-from pam_arm_analysis.loop.metrics import P0
 
 FIGURES = ["fig04_09_angle_sines", "fig05_10_velocity_sines", "fig06_11_delta_p_sines",
            "fig07_12_torque_sines", "fig13_19_angle_steps", "fig14_20_velocity_steps",
@@ -38,8 +38,8 @@ def folder(tmp_path_factory, paper_runs):
     out = tmp_path_factory.mktemp("report")
     lines = []
     path = report.reproduce(out, runs=paper_runs, progress=lines.append, monte_carlo_runs=3,
-                            monte_carlo_duration=2.0, delays=False, maps=False,
-                            rig=False)  # delays: test_delay.py; maps: test_robustness.py
+                            monte_carlo_duration=2.0,
+                            sections=())  # the side studies: tests/analysis/paper/studies
     assert path == out / "report.md"
     assert "drawing the figures" in lines
     assert lines[-1].startswith(f"report written to {path} in ")
@@ -279,3 +279,44 @@ def test_the_side_figures_draw_the_extra_runs_and_every_monte_carlo_run(st):
         counts = {c.patches[0].get_label(): sum(bar.get_height() for bar in c)
                   for c in ax.containers}
         assert counts == {"CSMC": 3, "STA": 3}
+
+
+# -- the side studies as sections -------------------------------------------------------------
+
+class _Made:
+    """A side study's result, as small as one can be."""
+
+    def to_dict(self) -> dict:
+        return {"made": 1.5}
+
+
+def test_the_report_takes_its_side_studies_as_a_list_of_sections(tmp_path, paper_runs):
+    seen = []
+
+    def run(study, progress):
+        seen.append(sorted(study.metrics))
+        return _Made()
+
+    def text(name):
+        return lambda result, pictures: [f"## {name}", "", f"figures: {list(pictures)}", ""]
+
+    first = sections.Section("first", run, text("First"), lambda result, folder: ["a.png"])
+    second = sections.Section("second", lambda study, progress: pytest.fail("made already"),
+                              text("Second"), lambda result, folder: [])
+    path = report.reproduce(tmp_path, runs=paper_runs, monte_carlo_runs=0, extras=False,
+                            draw=False, sections=[first, second.made(_Made())])
+    text_ = path.read_text()
+    headings = [line for line in text_.splitlines() if line.startswith("## ")]
+    assert headings[-3:] == ["## Figures", "## First", "## Second"]
+    assert text_.count("figures: []") == 2  # not drawn: no figure files to show
+    assert seen == [sorted(paper_runs)]  # run once, given the report's own study
+    document = json.loads((tmp_path / "metrics.json").read_text())
+    assert list(document)[-2:] == ["first", "second"]
+    assert document["first"] == document["second"] == {"made": 1.5}
+
+
+def test_the_side_studies_are_the_delay_the_maps_and_the_rig_in_that_order():
+    assert [s.key for s in sections.STUDIES] == ["delay_study", "robustness_maps", "rig_study"]
+    signature = inspect.signature(report.reproduce).parameters
+    assert signature["sections"].default is sections.STUDIES
+    assert not {"delays", "maps", "rig"} & set(signature)

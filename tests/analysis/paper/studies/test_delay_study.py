@@ -1,5 +1,5 @@
 """The transport delay of ΔP (plant parameter ``command_delay``) and the delay study of the
-report (pam_arm_analysis.paper.studies.delay_study)."""
+report (pam_arm_analysis.paper.studies.delay)."""
 
 from __future__ import annotations
 
@@ -13,10 +13,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.image import imread
 
 from pam_arm import graph
-from pam_arm_analysis.paper.studies import delay_study
-from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.paper import report
 from pam_arm_analysis.formatting import fmt
+from pam_arm_analysis.loop import metrics
+from pam_arm_analysis.paper import report, sections
+from pam_arm_analysis.paper.studies.delay import figures as delay_figures
+from pam_arm_analysis.paper.studies.delay import study as delay_study
 from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS
 from pam_arm_analysis.loop.simulate import simulate
 from pam_arm_sim.model import preset
@@ -26,7 +27,7 @@ from pam_arm_sim.plant import Plant
 @pytest.fixture(scope="module")
 def study(paper_runs):
     """The study as the report makes it (the table and the boundary search), made once."""
-    return delay_study.study(given=paper_runs)
+    return delay_study.run(given=paper_runs)
 
 
 # -- the delay itself -------------------------------------------------------------------------
@@ -38,7 +39,7 @@ def test_delay_zero_is_the_undelayed_run_exactly(study, paper_run):
         assert delay_study.scenario(law, profile, 0) == scenario
     # The study's delay-0 runs are simulated from scratch when not given: bit for bit the
     # paper's runs, so the figures of merit are equal, not close.
-    fresh = delay_study.study(delays_ms=(0,), limit_ms=10, coarse_ms=10)
+    fresh = delay_study.run(delays_ms=(0,), limit_ms=10, coarse_ms=10)
     for law in ("csmc", "sta"):
         for profile in ("sines", "steps"):
             p = fresh.point(law, profile, 0)
@@ -119,7 +120,7 @@ def test_the_boundary_is_where_the_error_first_crosses_the_threshold(study):
         # Checked again from fresh runs, measured with the metrics module directly.
         for d, lost in ((b - 1, False), (b, True)):
             run = simulate(delay_study.scenario(law, "sines", d))
-            rms, _ = metrics.tracking_error(run.t, run.e, delay_study.SETTLE)
+            rms, _ = metrics.tracking_error(run.t, run.e, metrics.SETTLE)
             assert (rms > study.threshold) == lost, (law, d, rms)
 
 
@@ -138,7 +139,7 @@ def test_a_run_that_blows_up_counts_as_lost():
 ])
 def test_bad_study_settings_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
-        delay_study.study(**kwargs)
+        delay_study.run(**kwargs)
 
 
 def test_a_delay_that_is_not_whole_milliseconds_is_refused():
@@ -151,7 +152,7 @@ def test_a_delay_that_is_not_whole_milliseconds_is_refused():
 
 def test_the_report_states_the_table_and_the_boundary(study, tmp_path, paper_runs):
     path = report.reproduce(tmp_path, runs=paper_runs, monte_carlo_runs=0, extras=False,
-                            draw=False, delays=study, maps=False, rig=False)
+                            draw=False, sections=[sections.DELAY.made(study)])
     text = path.read_text()
     # The delay section is the last one, after the figures.
     headings = [line for line in text.splitlines() if line.startswith("## ")]
@@ -175,13 +176,13 @@ def test_the_report_states_the_table_and_the_boundary(study, tmp_path, paper_run
 
 def test_no_delay_section_without_delays(tmp_path, paper_runs):
     path = report.reproduce(tmp_path, runs=paper_runs, monte_carlo_runs=0, extras=False,
-                            draw=False, delays=False, maps=False, rig=False)
+                            draw=False, sections=())
     assert "transport delay" not in path.read_text()
     assert "delay_study" not in json.loads((tmp_path / "metrics.json").read_text())
 
 
 def test_the_delay_figure_draws_the_scan_the_table_and_the_longest_delay(study, tmp_path):
-    fig = delay_study.draw(study)
+    fig = delay_figures.draw(study)
     scan, chattering, error, command = fig.axes
     for i, law in enumerate(("csmc", "sta")):
         searched = [p for p in study.scan[law] if p.delay_ms > 0]
@@ -204,8 +205,8 @@ def test_the_delay_figure_draws_the_scan_the_table_and_the_longest_delay(study, 
     assert np.array_equal(applied.get_ydata(), run.delta_p[k - longest:k - longest + len(t)])
     assert np.array_equal(error.get_lines()[1].get_ydata(), np.maximum(np.abs(run.e), 1e-12))
     # The file is that figure, pixel for pixel.
-    path = delay_study.figure(study, tmp_path)
-    assert path == tmp_path / "delay_study.png"
+    assert delay_figures.figures(study, tmp_path) == ["delay_study.png"]
+    path = tmp_path / "delay_study.png"
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
     saved = np.round(imread(path)[..., :3] * 255).astype(np.uint8)

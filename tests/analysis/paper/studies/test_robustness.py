@@ -1,4 +1,4 @@
-"""The report's robustness maps (pam_arm_analysis.paper.studies.robustness, robustness_text): cells against
+"""The report's robustness maps (pam_arm_analysis.paper.studies.robustness): cells against
 direct simulate calls, eq. 30 on the λ × W map, a text that follows the data, the report."""
 
 from __future__ import annotations
@@ -15,10 +15,12 @@ pytest.importorskip("pyarrow")
 
 from pam_arm_analysis.loop import metrics  # noqa: E402
 
-from pam_arm_analysis.paper import report  # noqa: E402
+from pam_arm_analysis.paper import report, sections  # noqa: E402
 
-from pam_arm_analysis.paper.studies import robustness, robustness_text  # noqa: E402
-from pam_arm_analysis.paper.studies.robustness import MAPS, SPREAD  # noqa: E402
+from pam_arm_analysis.paper.studies.robustness import figures as robustness_figures  # noqa: E402
+from pam_arm_analysis.paper.studies.robustness import study as robustness  # noqa: E402
+from pam_arm_analysis.paper.studies.robustness import text as robustness_text  # noqa: E402
+from pam_arm_analysis.paper.studies.robustness.study import MAPS, SPREAD  # noqa: E402
 from pam_arm_analysis.loop.scenarios import Scenario  # noqa: E402
 from pam_arm_analysis.loop.simulate import simulate  # noqa: E402
 from pam_arm_analysis.sweeps.sweep_spec import run_generator  # noqa: E402
@@ -45,8 +47,8 @@ def lines():
 @pytest.fixture(scope="module")
 def rm(lines):
     """The three maps on 2 × 2 grids of 2 draws of 0.6 s, in this process."""
-    return robustness.study(tuple(_small(d) for d in MAPS), duration=DURATION, settle=SETTLE,
-                            draws=DRAWS, seed=SEED, workers=1, progress=lines.append)
+    return robustness.run(tuple(_small(d) for d in MAPS), duration=DURATION, settle=SETTLE,
+                          draws=DRAWS, seed=SEED, workers=1, progress=lines.append)
 
 
 def _model_scaled(factors: np.ndarray) -> Model:
@@ -127,7 +129,7 @@ def _value(values, position):
 
 def test_the_eq30_curve_and_line_are_sta_conditions(rm):
     d = rm.definition("sta_gains")
-    fig = robustness.draw(rm, "sta_gains")
+    fig = robustness_figures.draw(rm, "sta_gains")
     assert len(fig.axes) == 3  # median, worst, colour bar
     for ax in fig.axes[:2]:
         lines = {line.get_label(): line for line in ax.get_lines()}
@@ -147,9 +149,10 @@ def test_the_eq30_curve_and_line_are_sta_conditions(rm):
 
 
 def test_each_figure_has_a_panel_per_law_and_statistic(rm, tmp_path):
-    written = robustness.figures(rm, tmp_path)
-    assert written == {d.name: f"robustness_{d.name}.png" for d in MAPS}
-    fig = robustness.draw(rm, "uncertainty_delay")
+    written = robustness_figures.figures(rm, tmp_path)
+    assert written == [f"robustness_{d.name}.png" for d in MAPS]
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == sorted(written)
+    fig = robustness_figures.draw(rm, "uncertainty_delay")
     titles = [ax.get_title() for ax in fig.axes[:4]]
     assert titles == ["CSMC, median", "STA, median", "CSMC, worst draw", "STA, worst draw"]
     image = fig.axes[2].get_images()[0]
@@ -261,13 +264,13 @@ def test_the_sensitivity_names_the_axis_that_moves_the_error_more(rm):
 
 
 def test_the_section_states_the_settings_and_shows_the_figures(rm):
-    text = "\n".join(robustness_text.markdown(rm, {"sta_gains": "a.png"}))
+    text = "\n".join(robustness_text.markdown(rm, ["robustness_sta_gains.png", "other.png"]))
     assert text.startswith("## Robustness maps\n")
     assert (f"The sines of eq. 32 run for {DURATION:g} s instead of the paper's 100 s, to fit "
             "the demo's time") in text
     assert [line for line in text.splitlines() if line.startswith("###")] == [
         f"### {d.title}" for d in MAPS]
-    assert text.count("![") == 1 and "![STA gains λ × W](a.png)" in text
+    assert text.count("![") == 1 and "![STA gains λ × W](robustness_sta_gains.png)" in text
     runs = (1 + 2 + 2) * 4 * DRAWS  # the STA's map, two of both laws: 2 × 2 cells each
     assert f"seed {SEED}, {runs} runs in " in text
 
@@ -277,7 +280,7 @@ def test_the_section_states_the_settings_and_shows_the_figures(rm):
 def test_the_report_carries_the_maps_section_and_cells(rm, tmp_path, paper_runs):
     # Not drawn (the paper's figures take long): each_figure_... draws the maps.
     path = report.reproduce(tmp_path, runs=paper_runs, monte_carlo_runs=0, extras=False,
-                            draw=False, delays=False, maps=rm, rig=False)
+                            draw=False, sections=[sections.MAPS.made(rm)])
     text = path.read_text()
     headings = [line for line in text.splitlines() if line.startswith("## ")]
     assert headings[-2:] == ["## Figures", "## Robustness maps"]
@@ -297,7 +300,7 @@ def test_the_report_carries_the_maps_section_and_cells(rm, tmp_path, paper_runs)
 
 def test_no_maps_section_without_maps(tmp_path, paper_runs):
     path = report.reproduce(tmp_path, runs=paper_runs, monte_carlo_runs=0, extras=False,
-                            draw=False, delays=False, maps=False, rig=False)
+                            draw=False, sections=())
     assert "Robustness maps" not in path.read_text()
     assert "robustness_maps" not in json.loads((tmp_path / "metrics.json").read_text())
 
@@ -309,4 +312,4 @@ def test_without_pyarrow_the_maps_say_what_they_need(monkeypatch):
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name == "pyarrow" else real(name, *a))
     with pytest.raises(ImportError, match=r"install pam-arm\[sweep\], or leave the maps out"):
-        robustness.study(progress=pytest.fail)  # nothing runs, nothing is told
+        robustness.run(progress=pytest.fail)  # nothing runs, nothing is told

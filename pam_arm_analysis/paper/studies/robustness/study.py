@@ -1,5 +1,5 @@
-"""Robustness maps of the report (issue 12): three sweeps, each a heatmap of the tracking
-error over two parameters, the median and the worst draw of every cell. No ROS here.
+"""Robustness maps of the report: three sweeps, each a heatmap of the tracking error over two
+parameters, the median and the worst draw of every cell. The study; no ROS here.
 
 * **STA gains**: λ (``sta.gain``) × W (``sta.integral_gain``), with eq. 30 as printed drawn
   on the map (the curve λ = λ_min(W) and the line W = Φ/Γm, from
@@ -10,9 +10,9 @@ error over two parameters, the median and the worst draw of every cell. No ROS h
 Each map is a :class:`~pam_arm_analysis.sweeps.sweep_spec.SweepSpec` built here in code and run by
 :func:`~pam_arm_analysis.sweeps.sweep.sweep` on local processes with a fixed seed; its cells are
 :func:`~pam_arm_analysis.sweeps.sweep_map.compute_map` of the table, one map per law. A cell
-*tracks* when its worst draw's RMS e stays within the delay study's
-:data:`~pam_arm_analysis.paper.studies.delay_study.LOST`. The text of the section is made from the cells
-(:mod:`pam_arm_analysis.paper.studies.robustness_text`), the figures by :func:`draw`.
+*tracks* when its worst draw's RMS e stays within
+:data:`~pam_arm_analysis.paper.studies.tracking.LOST`. :func:`run` makes the :class:`Result`;
+the text of the section is made from its cells (:mod:`.text`), the figures by :mod:`.figures`.
 """
 
 from __future__ import annotations
@@ -28,24 +28,18 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from matplotlib.collections import LineCollection
-from matplotlib.colors import LogNorm
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
 
-from pam_arm_analysis.paper.studies.delay_study import LOST
-from pam_arm_analysis.formatting import LABEL, Progress, fmt, quiet
+from pam_arm_analysis.formatting import Progress, quiet, ticker
 from pam_arm_analysis.loop.metrics import SETTLE
-from pam_arm_analysis.paper.study import _ticker
+from pam_arm_analysis.paper.studies.tracking import LOST
 from pam_arm_analysis.sweeps.sweep import sweep
-from pam_arm_analysis.sweeps.sweep_map import Map, compute_map, heatmap
+from pam_arm_analysis.sweeps.sweep_map import Map, compute_map
 from pam_arm_analysis.sweeps.sweep_spec import SweepSpec, parse
 from pam_arm_common.names import CONTROLLER_NODE, PAPER_LAWS, PLANT_NODE
 from pam_arm_control.law import SuperTwisting, sta_conditions
 
-__all__ = ["Axis", "Definition", "MAPS", "METRIC", "DURATION", "SETTLE", "DRAWS", "SPREAD",
-           "SEED", "LAW", "RobustnessMaps", "sweep_spec", "study", "eq30_lambda_min",
-           "eq30_holds", "W_MIN", "EQ30_BOUNDS", "draw", "figures"]
+__all__ = ["Axis", "Definition", "MAPS", "Result", "run", "sweep_spec", "eq30_lambda_min",
+           "eq30_holds", "W_MIN", "EQ30_BOUNDS"]
 
 #: The metric of every map: RMS of the true e over t ≥ :data:`SETTLE` [rad].
 METRIC = "rms_error"
@@ -121,6 +115,11 @@ class Definition:
     plant: dict = field(default_factory=dict)  #: plant parameters beyond the grid's
     eq30: bool = False  #: draw and state eq. 30 (x = W, y = λ)
 
+    @property
+    def picture(self) -> str:
+        """The file name of its figure."""
+        return f"robustness_{self.name}.png"
+
 
 MAPS = (
     Definition(
@@ -171,8 +170,8 @@ def eq30_holds(gain: float, integral_gain: float) -> bool:
 
 
 @dataclass
-class RobustnessMaps:
-    """Everything the report's section states."""
+class Result:
+    """Everything the report's section on the maps states."""
 
     definitions: tuple
     maps: dict  #: definition name → law → :class:`~pam_arm_analysis.sweeps.sweep_map.Map`
@@ -224,9 +223,9 @@ def _rows(table: dict, law: str) -> dict:
     return {name: [column[i] for i in keep] for name, column in table.items()}
 
 
-def study(definitions: tuple = MAPS, duration: float = DURATION, settle: float = SETTLE,
-          draws: int = DRAWS, seed: int = SEED, workers: int | None = None,
-          progress: Progress | None = None) -> RobustnessMaps:
+def run(definitions: tuple = MAPS, duration: float = DURATION, settle: float = SETTLE,
+        draws: int = DRAWS, seed: int = SEED, workers: int | None = None,
+        progress: Progress | None = None) -> Result:
     """Run the sweep of each map and compute its cells.
 
     Parameters
@@ -244,7 +243,7 @@ def study(definitions: tuple = MAPS, duration: float = DURATION, settle: float =
     """
     if importlib.util.find_spec("pyarrow") is None:
         raise ImportError("the robustness maps read their sweeps' tables with pyarrow: install "
-                          "pam-arm[sweep], or leave the maps out (reproduce(maps=False))")
+                          "pam-arm[sweep], or leave the maps out of the report's sections")
     progress = progress or quiet
     workers = workers or os.cpu_count() or 1
     maps, wall = {}, {}
@@ -253,7 +252,7 @@ def study(definitions: tuple = MAPS, duration: float = DURATION, settle: float =
         what = (f"robustness map {d.name}: {spec.points} points × {spec.runs_per_point} "
                 f"draws × {duration:g} s")
         start = time.perf_counter()
-        tick = _ticker(progress, what, every=5.0)
+        tick = ticker(progress, what, every=5.0)
         with tempfile.TemporaryDirectory(prefix="pam-arm-maps-") as folder:
             table = _table(sweep(spec, Path(folder) / d.name, workers=workers,
                                  chunk_size=spec.runs_per_point, progress=tick))
@@ -261,96 +260,4 @@ def study(definitions: tuple = MAPS, duration: float = DURATION, settle: float =
                         for law in d.laws}
         wall[d.name] = time.perf_counter() - start
         progress(f"{what}: done in {wall[d.name]:.1f} s")
-    return RobustnessMaps(tuple(definitions), maps, duration, settle, draws, seed, workers,
-                          wall)
-
-
-# -- the figures -----------------------------------------------------------------------------
-
-
-def _position(values, v) -> np.ndarray:
-    """Where the values ``v`` fall on a map's axis of positive ``values`` in the map's
-    coordinates (cell i at i, log-spaced between cells and on half a cell beyond each end);
-    NaN off the map."""
-    logs, v = np.log(np.asarray(values, float)), np.asarray(v, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lv = np.log(v)
-    low = logs[0] - (logs[1] - logs[0]) / 2
-    high = logs[-1] + (logs[-1] - logs[-2]) / 2
-    edges = np.concatenate(([low], logs, [high]))
-    at = np.concatenate(([-0.5], np.arange(len(logs)), [len(logs) - 0.5]))
-    return np.interp(lv, edges, at, left=np.nan, right=np.nan)
-
-
-def _eq30(ax, d: Definition) -> None:
-    """Eq. 30 on a map of W (x) × λ (y): the curve λ = λ_min(W) and the line W = Φ/Γm."""
-    ends = np.log(d.x.values)
-    half = ((ends[1] - ends[0]) / 2, (ends[-1] - ends[-2]) / 2)
-    ws = np.exp(np.linspace(ends[0] - half[0], ends[-1] + half[1], 400))
-    ax.plot(_position(d.x.values, ws), _position(d.y.values, eq30_lambda_min(ws)), color="C3",
-            lw=2, label="eq. 30: λ = λ_min(W)")
-    ax.axvline(float(_position(d.x.values, W_MIN)), color="C3", ls="--", lw=1.5,
-               label=f"eq. 30: W = Φ/Γm = {W_MIN:.3f}")
-
-
-def _boundary(ax, tracks: np.ndarray) -> None:
-    """White edges between the cells that track and those that do not."""
-    segments = []
-    rows, cols = tracks.shape
-    for i in range(rows):
-        for j in range(cols):
-            if j + 1 < cols and tracks[i, j] != tracks[i, j + 1]:
-                segments.append([(j + 0.5, i - 0.5), (j + 0.5, i + 0.5)])
-            if i + 1 < rows and tracks[i, j] != tracks[i + 1, j]:
-                segments.append([(j - 0.5, i + 0.5), (j + 0.5, i + 0.5)])
-    ax.add_collection(LineCollection(segments, colors="w", linewidths=2.5))
-
-
-def _norm(rm: RobustnessMaps, d: Definition) -> LogNorm:
-    """One colour scale for every panel of a map [mrad]."""
-    cells = np.concatenate([np.ravel(a) for m in rm.maps[d.name].values()
-                            for a in (m.median, m.worst)]) * 1e3
-    cells = cells[np.isfinite(cells) & (cells > 0)]
-    return LogNorm(*((cells.min(), cells.max()) if len(cells) else (1e-3, 1e3)))
-
-
-def draw(rm: RobustnessMaps, name: str) -> Figure:
-    """The figure of map ``name``: the median (top) and the worst draw (bottom) of each cell,
-    CSMC on the left, STA on the right, RMS e in mrad; white edges around the cells that
-    track."""
-    d = rm.definition(name)
-    laws = list(rm.maps[name])
-    fig = Figure(figsize=(13.0 if len(laws) > 1 else 8.0, 8.8), dpi=100, layout="constrained")
-    axes = fig.subplots(2, len(laws), sharex=True, sharey=True, squeeze=False)
-    fig.suptitle(f"{d.title}: RMS e over t ≥ {rm.settle:g} s of {rm.duration:g} s of the "
-                 f"sines, {rm.draws} draws a cell [mrad]", fontsize=13)
-    norm = _norm(rm, d)
-    for col, law in enumerate(laws):
-        m = rm.maps[name][law]
-        for row, (what, data) in enumerate((("median", m.median), ("worst draw", m.worst))):
-            ax = axes[row, col]
-            image = heatmap(ax, data * 1e3, d.x.ticks(), d.y.ticks(), norm,
-                            lambda v: fmt(v, 2))
-            ax.set_title(f"{LABEL[law]}, {what}")
-            _boundary(ax, rm.tracks(m))
-            if d.eq30:
-                _eq30(ax, d)
-        axes[1, col].set_xlabel(d.x.label)
-    for row in range(2):
-        axes[row, 0].set_ylabel(d.y.label)
-    fig.colorbar(image, ax=axes, label="RMS e [mrad]")
-    edge = Line2D([], [], color="w", lw=2.5,
-                  label=f"edge of the cells that track (worst ≤ {fmt(rm.threshold * 1e3)} mrad)")
-    fig.legend(handles=[edge, *axes[0, 0].get_lines()], loc="outside lower center",
-               ncols=3 if len(laws) > 1 else 1, fontsize=9, facecolor="0.6")
-    return fig
-
-
-def figures(rm: RobustnessMaps, folder: Path) -> dict[str, str]:
-    """Write each map's :func:`draw` as ``robustness_NAME.png``: name → file name."""
-    out = {}
-    for d in rm.definitions:
-        path = Path(folder) / f"robustness_{d.name}.png"
-        draw(rm, d.name).savefig(path, dpi=100)
-        out[d.name] = path.name
-    return out
+    return Result(tuple(definitions), maps, duration, settle, draws, seed, workers, wall)

@@ -1,17 +1,20 @@
 """The report's section on the robustness maps, as Markdown made from their cells (every
-count, range and comparison is computed here from :class:`~pam_arm_analysis.paper.studies.robustness.
-RobustnessMaps`, so other data give another text). No ROS here."""
+count, range and comparison is computed here from the study's
+:class:`~pam_arm_analysis.paper.studies.robustness.study.Result`, so other data give another
+text). No ROS here."""
 
 from __future__ import annotations
+
+from typing import Sequence
 
 import numpy as np
 
 from pam_arm_analysis.formatting import LABEL, fmt
-from pam_arm_analysis.paper.studies.robustness import (
+from pam_arm_analysis.paper.studies.robustness.study import (
     EQ30_BOUNDS,
     W_MIN,
     Definition,
-    RobustnessMaps,
+    Result,
     eq30_holds,
 )
 from pam_arm_analysis.paper.study import paper_sta
@@ -39,7 +42,7 @@ def _extremes(d: Definition, data: np.ndarray) -> str:
             f"({_cell(d, *hi)})")
 
 
-def tracking_sentence(rm: RobustnessMaps, d: Definition) -> str:
+def tracking_sentence(rm: Result, d: Definition) -> str:
     """How many cells of each law track, and the range of each law's median error."""
     parts = []
     for law, m in rm.maps[d.name].items():
@@ -51,7 +54,7 @@ def tracking_sentence(rm: RobustnessMaps, d: Definition) -> str:
     return _sentence(parts)
 
 
-def _reach(rm: RobustnessMaps, d: Definition, law: str) -> int:
+def _reach(rm: Result, d: Definition, law: str) -> int:
     """How many columns, from the first, track at every y."""
     return _leading(np.all(rm.tracks(rm.maps[d.name][law]), axis=0))
 
@@ -61,7 +64,7 @@ def _leading(flags: np.ndarray) -> int:
     return len(flags) if flags.all() else int(np.argmin(flags))
 
 
-def reach(rm: RobustnessMaps, d: Definition, law: str) -> str:
+def reach(rm: Result, d: Definition, law: str) -> str:
     """How far along x ``law`` tracks at every y, as a clause made from the cells."""
     n, xs, label = _reach(rm, d, law), d.x.values, LABEL[law]
     if n == len(xs):
@@ -92,7 +95,7 @@ def _band(d: Definition, ok: np.ndarray) -> str:
     return f"at {d.y.name} " + ", ".join(d.y.value(d.y.values[i]) for i in at)
 
 
-def band_sentence(rm: RobustnessMaps, d: Definition) -> str:
+def band_sentence(rm: Result, d: Definition) -> str:
     """Which y track in the first and the last column, for each law."""
     clauses = []
     for j in (0, len(d.x.values) - 1):
@@ -102,7 +105,7 @@ def band_sentence(rm: RobustnessMaps, d: Definition) -> str:
     return _sentence(clauses)
 
 
-def rows_sentence(rm: RobustnessMaps, d: Definition, law: str) -> str:
+def rows_sentence(rm: Result, d: Definition, law: str) -> str:
     """From which y on every cell of ``law`` tracks (the rows from the top down)."""
     n = _leading(np.all(rm.tracks(rm.maps[d.name][law]), axis=1)[::-1])
     ys, label = d.y.values, LABEL[law]
@@ -114,7 +117,7 @@ def rows_sentence(rm: RobustnessMaps, d: Definition, law: str) -> str:
             f"{d.x.name}; at {d.y.say(ys[len(ys) - n - 1])} some do not.")
 
 
-def comparison_sentence(rm: RobustnessMaps, d: Definition) -> str:
+def comparison_sentence(rm: Result, d: Definition) -> str:
     """In how many cells the STA's median error is below the CSMC's, and by how much."""
     a, b = rm.maps[d.name]["csmc"].median, rm.maps[d.name]["sta"].median
     both = np.isfinite(a) & np.isfinite(b) & (a > 0) & (b > 0)
@@ -134,7 +137,7 @@ def _spread(data: np.ndarray, axis: int) -> float:
     return max(ratios) if ratios else float("nan")
 
 
-def sensitivity_sentence(rm: RobustnessMaps, d: Definition, law: str) -> str:
+def sensitivity_sentence(rm: Result, d: Definition, law: str) -> str:
     """Which axis moves ``law``'s median error more."""
     m = rm.maps[d.name][law]
     along_x, along_y = _spread(m.median, 1), _spread(m.median, 0)
@@ -144,7 +147,7 @@ def sensitivity_sentence(rm: RobustnessMaps, d: Definition, law: str) -> str:
             f"×{fmt(along_y)} across the {d.y.name} values: {more} matters more.")
 
 
-def eq30_sentence(rm: RobustnessMaps, d: Definition) -> str:
+def eq30_sentence(rm: Result, d: Definition) -> str:
     """Where eq. 30 holds on the λ × W map, and which cells track on either side of it."""
     m = rm.maps[d.name]["sta"]
     holds = np.array([[eq30_holds(lam, w) for w in d.x.values] for lam in d.y.values])
@@ -166,7 +169,7 @@ def eq30_sentence(rm: RobustnessMaps, d: Definition) -> str:
     return text + "."
 
 
-def _setting(rm: RobustnessMaps, d: Definition) -> str:
+def _setting(rm: Result, d: Definition) -> str:
     u = d.plant.get("uncertainty", PlantConfig().uncertainty)
     if UNCERTAINTY in (d.x.key, d.y.key):
         centre = "(1 + uncertainty)·Table 3"
@@ -179,7 +182,7 @@ def _setting(rm: RobustnessMaps, d: Definition) -> str:
             f"{centre}; computed in {rm.wall_time[d.name]:.0f} s.")
 
 
-def _findings(rm: RobustnessMaps, d: Definition) -> list[str]:
+def _findings(rm: Result, d: Definition) -> list[str]:
     if d.eq30:
         return [tracking_sentence(rm, d), rows_sentence(rm, d, "sta"), eq30_sentence(rm, d),
                 sensitivity_sentence(rm, d, "sta")]
@@ -193,10 +196,10 @@ def _findings(rm: RobustnessMaps, d: Definition) -> list[str]:
     return out
 
 
-def markdown(rm: RobustnessMaps, pictures: dict | None = None) -> list[str]:
-    """The report's section on the maps, as lines of Markdown; ``pictures``: map name →
-    figure file (none drawn if missing)."""
-    pictures = pictures or {}
+def markdown(rm: Result, pictures: Sequence[str] = ()) -> list[str]:
+    """The report's section on the maps, as lines of Markdown; ``pictures``: the figure files
+    that :func:`~pam_arm_analysis.paper.studies.robustness.figures.figures` wrote (a map whose
+    file is not among them is shown without its figure)."""
     runs = sum(int(m.runs.sum()) for maps in rm.maps.values() for m in maps.values())
     lines = [
         "## Robustness maps",
@@ -218,6 +221,6 @@ def markdown(rm: RobustnessMaps, pictures: dict | None = None) -> list[str]:
     ]
     for d in rm.definitions:
         lines += [f"### {d.title}", "", _setting(rm, d), "", " ".join(_findings(rm, d)), ""]
-        if d.name in pictures:
-            lines += [f"![{d.title}]({pictures[d.name]})", ""]
+        if d.picture in pictures:
+            lines += [f"![{d.title}]({d.picture})", ""]
     return lines

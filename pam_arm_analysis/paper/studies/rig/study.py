@@ -1,14 +1,15 @@
-"""Which law on which rig: every law on the rig beyond the paper, scored on the truth. No ROS.
+"""Which law on which rig: every law on the rig beyond the paper, scored on the truth. The
+study; no ROS here.
 
 The paper's laws assume an ideal actuator and a measured velocity. A rig has valves that
 saturate, a pressure that lags the command, and an encoder instead of a tachometer
 (:data:`~pam_arm_analysis.loop.scenarios.RIG_LEVELS`). This study runs every law of
 :func:`law_variants` on each rig level, in the paper's scenarios and in a *feasible* one that
-stays where the valves can hold the arm against gravity, and scores each run against the
-truth (the plant's q, not what the encoder says):
+stays where the valves can hold the arm against gravity (:mod:`.workspace`), and scores each
+run against the truth (the plant's q, not what the encoder says):
 
 * **tracking**: RMS and max of e = q − q_d over t ≥ 10 s on the sines and over the last
-  10 s of each level on the steps (:func:`~pam_arm_analysis.paper.studies.delay_study.tracking_window`);
+  10 s of each level on the steps (:func:`~pam_arm_analysis.paper.studies.tracking.tracking_window`);
 * **chattering**: the total variation of the command ΔP per second and the share of its
   power above 10 Hz (:mod:`pam_arm_analysis.loop.metrics`);
 * **saturation**: the time the command is at or past the valves' limit;
@@ -30,24 +31,21 @@ from functools import partial
 
 import numpy as np
 
-from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.loop.metrics import P0, SETTLE
-from pam_arm_analysis.paper.studies.delay_study import LOST, tracking_window
-from pam_arm_analysis.sweeps.engine import Engine
 from pam_arm_analysis.formatting import Progress, quiet
+from pam_arm_analysis.loop import metrics
+from pam_arm_analysis.loop.metrics import SETTLE
 from pam_arm_analysis.loop.scenarios import RIG_CONTROLLER, RIG_LEVELS, Scenario
 from pam_arm_analysis.loop.simulate import Run, draw_factors, simulate
+from pam_arm_analysis.paper.studies.rig.workspace import LIMITS, feasible_band, feasible_scenario
+from pam_arm_analysis.paper.studies.tracking import LOST, tracking_window
+from pam_arm_analysis.sweeps.engine import Engine
 from pam_arm_common.names import PROFILES
-from pam_arm_reference.trajectories import ReferenceConfig
 from pam_arm_sim.model import Model, preset
 from pam_arm_sim.plant import PlantConfig
 
-__all__ = ["LIMITS", "SETTLE", "E_TOLERANCE", "LOST", "holding_pressure", "feasible_band",
-           "feasible_scenario", "law_variants", "Score", "score", "RigStudy", "study",
+__all__ = ["E_TOLERANCE", "law_variants", "Score", "score", "Case", "run_case", "Result", "run",
            "verdict"]
 
-#: Valve limits of the feasible workspace [kPa]: P0 (each muscle within 0 … 2·P0) and more.
-LIMITS = (P0, 1.5 * P0)
 #: |e| counted as recovered [rad] (0.57°).
 E_TOLERANCE = 0.01
 #: Saturated stretches closer than this are one [s].
@@ -55,11 +53,6 @@ MERGE = 0.05
 #: The boundary layer φ [rad/s] of the CSMC variant: inside it the relay becomes k·s/φ, so
 #: with k = 1 a disturbance of ~1 rad/s² (5 % of the gravity term) is held at |s| ≈ φ.
 BOUNDARY_LAYER = 0.01
-#: The feasible sines: eq. 32 about π/2 with this amplitude [rad] (peak ≈ 0.26 rad).
-FEASIBLE_AMPLITUDE = 0.1
-#: The feasible steps: levels [rad] (69° then 112°) from 0 and 20 s, near the 400 kPa
-#: band's edges, so that reaching them saturates the valves for a while.
-FEASIBLE_STEPS = (1.2, 1.95)
 #: Draws of the Monte Carlo.
 MONTE_CARLO_DRAWS = 8
 #: The rig level of the Monte Carlo (the harshest).
@@ -69,61 +62,6 @@ MONTE_CARLO_LEVEL = "sensors"
 #: the noise (its error grows as √(L·ε) for noise of size ε).
 LIPSCHITZ_SCAN = (0.5, 1.0, 2.0, 5.0)
 SCAN_LAWS = ("STA", "ASTA")
-
-
-def holding_pressure(q, model: Model) -> float:
-    """The ΔP [kPa] that holds the arm still at q: f(q, 0) + b·ΔP = 0 (eq. 14)."""
-    return -model.f(q, 0.0) / model.b
-
-
-def feasible_band(limit: float, model: str = "paper", uncertainty: float = 0.05) -> tuple:
-    """The interval (q_low, q_high) [rad] around the arm's hanging-free pose where the arm can
-    be held still with |ΔP| ≤ ``limit``, for every plant within ±``uncertainty`` of the
-    nominal (all δ scaled alike; the holding pressure is then scaled with them).
-
-    Found by bisection to 1e-12 rad on each side of the pose where the holding pressure is 0.
-    """
-    nominal = preset(model)
-    plants = (nominal.perturbed(-uncertainty), nominal, nominal.perturbed(uncertainty))
-
-    def needed(q: float) -> float:
-        return max(abs(holding_pressure(q, m)) for m in plants)
-
-    if not limit > 0.0:
-        raise ValueError(f"limit = {limit!r}: must be > 0 kPa")
-    centre = _bisect(lambda q: holding_pressure(q, nominal), 0.0, math.pi)
-    if needed(centre) > limit:  # every δ scaled alike keeps the centre; other models may not
-        raise ValueError(f"limit = {limit} kPa cannot hold the arm anywhere")
-    low = _bisect(lambda q: needed(q) - limit, 0.0, centre)
-    high = _bisect(lambda q: needed(q) - limit, math.pi, centre)
-    return low, high
-
-
-def _bisect(g, outside: float, inside: float, tol: float = 1e-12) -> float:
-    """The root of ``g`` between ``outside`` (g > 0 or of the other sign) and ``inside``."""
-    a, b = outside, inside
-    ga = g(a)
-    while abs(b - a) > tol:
-        m = 0.5 * (a + b)
-        gm = g(m)
-        if (gm > 0) == (ga > 0):
-            a, ga = m, gm
-        else:
-            b = m
-    return 0.5 * (a + b)
-
-
-def feasible_scenario(profile: str, law: str = "csmc") -> Scenario:
-    """A scenario that stays inside the 400 kPa band: the arm starts at rest at π/2 (the
-    paper's q0 = 1 rad needs 530 kPa just to be held), the sines of eq. 32 with amplitude
-    :data:`FEASIBLE_AMPLITUDE`, or steps between :data:`FEASIBLE_STEPS`."""
-    paper = Scenario.paper(law, profile)
-    plant = replace(paper.plant, initial_position=math.pi / 2)
-    if profile == "sines":
-        reference = ReferenceConfig(profile="sines", sines_amplitude=FEASIBLE_AMPLITUDE)
-    else:
-        reference = ReferenceConfig(profile="steps", steps_positions=FEASIBLE_STEPS)
-    return Scenario(plant, reference, paper.controller)
 
 
 def law_variants(limit: float) -> dict[str, dict]:
@@ -254,7 +192,7 @@ def run_case(case: Case, factors: np.ndarray | None = None, keep: bool = False):
 
 
 @dataclass
-class RigStudy:
+class Result:
     """Everything the report's rig section states."""
 
     bands: dict  #: limit [kPa] → (q_low, q_high) [rad]
@@ -309,10 +247,10 @@ def _cases(levels, draws: int, monte_carlo_level: str, duration: float, laws) ->
     return out
 
 
-def study(levels=tuple(RIG_LEVELS), draws: int = MONTE_CARLO_DRAWS, seed: int = 0,
-          workers: int | None = None, progress: Progress | None = None, *,
-          monte_carlo_level: str = MONTE_CARLO_LEVEL, duration: float = 0.0,
-          laws: tuple | None = None) -> RigStudy:
+def run(levels=tuple(RIG_LEVELS), draws: int = MONTE_CARLO_DRAWS, seed: int = 0,
+        workers: int | None = None, progress: Progress | None = None, *,
+        monte_carlo_level: str = MONTE_CARLO_LEVEL, duration: float = 0.0,
+        laws: tuple | None = None) -> Result:
     """Run the study on ``levels`` with ``draws`` Monte Carlo draws on ``monte_carlo_level``
     (δ from ``seed``, noise seed = the draw's index), on ``workers`` processes of the sweep's
     :class:`~pam_arm_analysis.sweeps.engine.Engine` (default: the CPU count); every run ``duration`` seconds long if given (tests), else its scenario's;
@@ -323,7 +261,7 @@ def study(levels=tuple(RIG_LEVELS), draws: int = MONTE_CARLO_DRAWS, seed: int = 
     start = time.perf_counter()
     factors = draw_factors(draws, PlantConfig().uncertainty, seed) if draws else None
     jobs = _cases(levels, draws, monte_carlo_level, duration, laws)
-    result = RigStudy({limit: feasible_band(limit) for limit in LIMITS}, {}, {})
+    result = Result({limit: feasible_band(limit) for limit in LIMITS}, {}, {})
     items = [(c, None if c.draw < 0 else factors[:, c.draw],
               c.draw < 0 and c.level == TRACE_LEVEL and c.family == "feasible"
               and c.profile == "steps") for c in jobs]
@@ -349,7 +287,7 @@ def study(levels=tuple(RIG_LEVELS), draws: int = MONTE_CARLO_DRAWS, seed: int = 
     return result
 
 
-def verdict(st: RigStudy) -> list[dict]:
+def verdict(st: Result) -> list[dict]:
     """Per rig level and scenario family, the law to run.
 
     Rule: among the laws that keep the arm (RMS e ≤ :data:`LOST` in both profiles of the

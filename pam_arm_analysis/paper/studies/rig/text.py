@@ -1,77 +1,53 @@
 """The report's section on the rig beyond the paper: the feasible workspace, every law on
-every rig level, the Monte Carlo and the verdict, as Markdown and figures. No ROS here.
+every rig level, the Monte Carlo and the verdict, as Markdown. No ROS here.
 
-Every sentence that states a finding is built from :class:`~pam_arm_analysis.paper.studies.rig_study.RigStudy`'s
-numbers, so a change in the numerics changes the text with it.
+Every sentence that states a finding is built from the numbers of the study's
+:class:`~pam_arm_analysis.paper.studies.rig.study.Result`, so a change in the numerics
+changes the text with it.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from pam_arm_analysis.formatting import DEG, fmt, table
-from pam_arm_analysis.paper.studies.rig_study import (
+from pam_arm_analysis.loop.metrics import P0
+from pam_arm_analysis.loop.scenarios import RIG_CONTROLLER, RIG_LEVELS
+from pam_arm_analysis.paper.studies.rig.study import (
     BOUNDARY_LAYER,
     E_TOLERANCE,
     LIPSCHITZ_SCAN,
-    LOST,
     MONTE_CARLO_LEVEL,
-    TRACE_LEVEL,
-    RigStudy,
+    Result,
     Score,
-    feasible_scenario,
-    holding_pressure,
     verdict,
 )
-from pam_arm_analysis.loop.scenarios import RIG_CONTROLLER, RIG_LEVELS, Scenario
+from pam_arm_analysis.paper.studies.rig.workspace import holding_pressure, reference_ranges
+from pam_arm_analysis.paper.studies.tracking import LOST
 from pam_arm_common.names import PROFILES
-from pam_arm_reference.trajectories import make_reference
 from pam_arm_sim.model import preset
 
-__all__ = ["markdown", "draw", "figures", "PICTURES"]
+__all__ = ["markdown"]
 
-#: The section's figures, by file stem.
-PICTURES = ("rig_workspace", "rig_laws", "rig_windup")
-
+#: The rig levels in words.
 LEVEL_TEXT = {
     "ideal": "ideal (the paper)",
-    "limit": "valves limited to ±400 kPa",
-    "lag": "400 kPa and a 20 ms pressure lag",
+    "limit": f"valves limited to ±{P0:g} kPa",
+    "lag": f"{P0:g} kPa and a 20 ms pressure lag",
     "sensors": "that, a 12-bit encoder with noise, q̇ from the differentiator",
 }
-
-
-def _range(scenario: Scenario, samples: int = 20001) -> tuple[float, float]:
-    """The smallest and largest q_d of a scenario's reference [rad]."""
-    reference = make_reference(scenario.reference)
-    t = np.linspace(0.0, scenario.plant.duration, samples)
-    q = [reference(x)[0] for x in t]
-    return min(q), max(q)
-
-
-def _ranges() -> dict[str, tuple[float, float]]:
-    """The references' ranges, the arm's start included."""
-    out = {}
-    for family, make in (("paper", lambda p: Scenario.paper("csmc", p)),
-                         ("feasible", feasible_scenario)):
-        for profile in PROFILES:
-            sc = make(profile)
-            low, high = _range(sc)
-            q0 = sc.plant.initial_position
-            out[f"{family} {profile}"] = (min(low, q0), max(high, q0))
-    return out
 
 
 def _degrees(band: tuple) -> str:
     return f"{fmt(band[0])}–{fmt(band[1])} rad ({band[0] * DEG:.0f}°–{band[1] * DEG:.0f}°)"
 
 
-def _workspace(st: RigStudy) -> list[str]:
-    ranges = _ranges()
+def _workspace(st: Result) -> list[str]:
+    ranges = reference_ranges()
     inside = {name: [limit for limit, (lo, hi) in st.bands.items() if lo <= r[0] and r[1] <= hi]
               for name, r in ranges.items()}
     rows = [[name, _degrees(r), ", ".join(f"{limit:g}" for limit in inside[name]) or "none"]
@@ -85,7 +61,7 @@ def _workspace(st: RigStudy) -> list[str]:
         + "; ".join(f"±{limit:g} kPa for q in {_degrees(band)}"
                     for limit, band in st.bands.items())
         + f". The paper's start q0 = 1 rad alone needs {hold:.0f} kPa. The feasible scenarios "
-        "start at rest at π/2, where nothing is needed, and stay inside the 400 kPa band: the "
+        f"start at rest at π/2, where nothing is needed, and stay inside the {P0:g} kPa band: the "
         "sines of eq. 32 with a smaller amplitude, and steps close to the band's edges so "
         "that reaching them saturates the valves for a while.",
         "",
@@ -106,7 +82,7 @@ def _cells(s: Score | None) -> list[str]:
             fmt(s.windup), rec]
 
 
-def _tables(st: RigStudy) -> list[str]:
+def _tables(st: Result) -> list[str]:
     header = ["level", "law", "RMS e [rad]", "max e [rad]", "TV [kPa/s]", "HF share",
               "saturated [%]", "windup [kPa]", "recovery [s]"]
     lines = []
@@ -118,7 +94,7 @@ def _tables(st: RigStudy) -> list[str]:
     return lines
 
 
-def _monte_carlo(st: RigStudy) -> list[str]:
+def _monte_carlo(st: Result) -> list[str]:
     if not st.monte_carlo:
         return []
     rows = []
@@ -139,13 +115,13 @@ def _monte_carlo(st: RigStudy) -> list[str]:
     ]
 
 
-def _worst_windup(st: RigStudy, level: str, law: str) -> float | None:
+def _worst_windup(st: Result, level: str, law: str) -> float | None:
     """The largest |z|/b [kPa] of ``law`` in the paper's scenarios at ``level``."""
     found = [st.get(level, "paper", p, law) for p in PROFILES]
     return None if None in found else max(s.windup for s in found)
 
 
-def _windup(st: RigStudy) -> list[str]:
+def _windup(st: Result) -> list[str]:
     """How far each law's integral winds up where the valves saturate for good."""
     parts, past, limits = [], set(), set()
     for level in st.levels():
@@ -169,7 +145,7 @@ def _windup(st: RigStudy) -> list[str]:
             ".", ""]
 
 
-def _scan(st: RigStudy) -> list[str]:
+def _scan(st: Result) -> list[str]:
     if not st.scan:
         return []
     laws = list(dict.fromkeys(key[0] for key in st.scan))
@@ -193,7 +169,7 @@ def _scan(st: RigStudy) -> list[str]:
                    rows), ""]
 
 
-def _why(st: RigStudy, row: dict) -> str:
+def _why(st: Result, row: dict) -> str:
     """The reason for a verdict, from the numbers."""
     level, family = row["level"], row["family"]
     if row["law"] is None:
@@ -217,7 +193,7 @@ def _why(st: RigStudy, row: dict) -> str:
     return text
 
 
-def _verdict(st: RigStudy) -> list[str]:
+def _verdict(st: Result) -> list[str]:
     rows = [[LEVEL_TEXT.get(r["level"], r["level"]), r["family"], r["law"] or "none",
              _why(st, r)] for r in verdict(st)]
     return [
@@ -233,8 +209,9 @@ def _verdict(st: RigStudy) -> list[str]:
     ]
 
 
-def markdown(st: RigStudy, pictures: list[str] = ()) -> list[str]:
-    """The report's rig section, as lines of Markdown."""
+def markdown(st: Result, pictures: Sequence[str] = ()) -> list[str]:
+    """The report's rig section, as lines of Markdown; ``pictures``: the figure files that
+    :func:`~pam_arm_analysis.paper.studies.rig.figures.figures` wrote."""
     def sensing(name: str) -> dict:  # the limit the controller is told is the law's (below)
         return {k: v for k, v in RIG_CONTROLLER[name].items() if k != "delta_p_limit"}
 
@@ -267,104 +244,5 @@ def markdown(st: RigStudy, pictures: list[str] = ()) -> list[str]:
         *_verdict(st),
         f"Computed in {st.wall_time:.0f} s.",
         "",
-        *[f"![{name}]({name}.png)\n" for name in pictures],
+        *[f"![{Path(name).stem}]({name})\n" for name in pictures],
     ]
-
-
-def _workspace_figure(st: RigStudy) -> Figure:
-    fig = Figure(figsize=(13.0, 4.6), dpi=100, layout="constrained")
-    ax = fig.subplots()
-    q = np.linspace(0.0, math.pi, 721)
-    nominal = preset("paper")
-    for u, style in ((-0.05, ":"), (0.0, "-"), (0.05, ":")):
-        model = nominal.perturbed(u)
-        ax.plot(q * DEG, [holding_pressure(x, model) for x in q], "k" + style, lw=1.2,
-                label="holding ΔP" + (f", δ {u:+.0%}" if u else ", Table 3"))
-    for i, (limit, (lo, hi)) in enumerate(sorted(st.bands.items(), reverse=True)):
-        ax.axvspan(lo * DEG, hi * DEG, color=f"C{i + 2}", alpha=0.15,
-                   label=f"held within ±{limit:g} kPa")
-        ax.axhline(limit, color=f"C{i + 2}", lw=0.8)
-        ax.axhline(-limit, color=f"C{i + 2}", lw=0.8)
-    for j, (name, (lo, hi)) in enumerate(_ranges().items()):
-        y = -1100 + 60 * j
-        ax.plot([lo * DEG, hi * DEG], [y, y], lw=4, color=f"C{j % 2}",
-                alpha=1.0 if name.startswith("feasible") else 0.5)
-        ax.text(hi * DEG + 2, y, name, va="center", fontsize=8)
-    ax.set_xlabel("q [deg]")
-    ax.set_ylabel("ΔP to hold the arm still [kPa]")
-    ax.set_title("The feasible workspace: where gravity can be held within the valves' limit; "
-                 "bars: the references' ranges")
-    ax.legend(fontsize=8, loc="upper right")
-    return fig
-
-
-def _laws_figure(st: RigStudy) -> Figure:
-    fig = Figure(figsize=(13.0, 7.0), dpi=100, layout="constrained")
-    ax = fig.subplots(2, 2, sharex=True)
-    levels = st.levels()
-    laws = list(dict.fromkeys(law for level in levels for law in st.laws(level)))
-    width = 0.8 / len(laws)
-    for col, profile in enumerate(PROFILES):
-        for i, law in enumerate(laws):
-            x = np.arange(len(levels)) + (i - (len(laws) - 1) / 2) * width
-            found = [st.get(level, "feasible", profile, law) for level in levels]
-            for row, name in enumerate(("rms_error", "total_variation")):
-                y = [getattr(s, name) if s is not None and s.finite else np.nan for s in found]
-                ax[row, col].bar(x, np.maximum(y, 1e-9), width, color=f"C{i}", label=law)
-        ax[0, col].set_title(f"feasible {profile}")
-        ax[0, col].set_ylabel("RMS e [rad]")
-        ax[1, col].set_ylabel("TV of ΔP [kPa/s]")
-        for row in range(2):
-            ax[row, col].set_yscale("log")
-            ax[row, col].set_xticks(range(len(levels)), levels)
-            ax[row, col].grid(True, axis="y", alpha=0.3)
-    ax[0, 0].axhline(LOST, color="k", ls=":", lw=1)
-    ax[0, 1].axhline(LOST, color="k", ls=":", lw=1)
-    ax[0, 0].legend(fontsize=8)
-    fig.suptitle("Every law on every rig level (feasible scenarios): tracking and chattering",
-                 fontsize=13)
-    return fig
-
-
-def _windup_figure(st: RigStudy) -> Figure | None:
-    if not st.traces:
-        return None
-    fig = Figure(figsize=(13.0, 7.5), dpi=100, layout="constrained")
-    ax = fig.subplots(3, 1, sharex=True)
-    limit = RIG_LEVELS[TRACE_LEVEL].get("delta_p_limit", 0.0)
-    for i, (law, run) in enumerate(st.traces.items()):
-        t = np.asarray(run.t)
-        w = t < 40.0
-        b = preset("paper").b
-        ax[0].plot(t[w], np.abs(run.q - run.q_d)[w].clip(1e-9), color=f"C{i}", lw=0.8, label=law)
-        ax[1].plot(t[w], np.asarray(run.delta_p)[w], color=f"C{i}", lw=0.6, label=law)
-        ax[2].plot(t[w], np.asarray(run.integral)[w] / b, color=f"C{i}", lw=0.8, label=law)
-    ax[0].set_yscale("log")
-    ax[0].set_ylabel("|e| [rad]")
-    ax[1].axhline(limit, color="k", ls=":", lw=1)
-    ax[1].axhline(-limit, color="k", ls=":", lw=1)
-    ax[1].set_ylabel("ΔP command [kPa]")
-    ax[2].set_ylabel("z / b [kPa]")
-    ax[2].set_xlabel("t [s]")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-    ax[0].legend(fontsize=8, ncol=len(st.traces))
-    fig.suptitle(f"Feasible steps at level `{TRACE_LEVEL}`: saturation, windup and recovery",
-                 fontsize=13)
-    return fig
-
-
-def draw(st: RigStudy) -> dict[str, Figure]:
-    """The section's figures by file stem (a figure without data is left out)."""
-    drawn = {"rig_workspace": _workspace_figure(st), "rig_laws": _laws_figure(st),
-             "rig_windup": _windup_figure(st)}
-    return {name: fig for name, fig in drawn.items() if fig is not None}
-
-
-def figures(st: RigStudy, folder: Path) -> list[str]:
-    """Write :func:`draw` as PNG files into ``folder``; their stems, in order."""
-    out = []
-    for name, fig in draw(st).items():
-        fig.savefig(Path(folder) / f"{name}.png", dpi=100)
-        out.append(name)
-    return out

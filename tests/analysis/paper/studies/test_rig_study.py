@@ -1,4 +1,5 @@
-"""The rig study: the feasible workspace, the scores on the truth, the verdict, the section."""
+"""The rig study (pam_arm_analysis.paper.studies.rig): the feasible workspace, the scores on
+the truth, the verdict, the section."""
 
 from __future__ import annotations
 
@@ -9,12 +10,20 @@ from dataclasses import asdict, replace
 import numpy as np
 import pytest
 
-from pam_arm_analysis.paper import report
-
-from pam_arm_analysis.paper.studies import rig_report, rig_study
 from pam_arm_analysis.formatting import fmt
-from pam_arm_analysis.paper.studies.rig_study import Case, RigStudy, Score, feasible_band, holding_pressure
 from pam_arm_analysis.loop.simulate import Run, draw_factors, simulate
+from pam_arm_analysis.paper import report, sections
+
+from pam_arm_analysis.paper.studies.rig import figures as rig_figures
+from pam_arm_analysis.paper.studies.rig import study as rig_study
+from pam_arm_analysis.paper.studies.rig import text as rig_text
+from pam_arm_analysis.paper.studies.rig.study import Case, Result, Score
+from pam_arm_analysis.paper.studies.rig.workspace import (
+    LIMITS,
+    feasible_band,
+    feasible_scenario,
+    holding_pressure,
+)
 from pam_arm_reference.trajectories import make_reference
 from pam_arm_sim.model import preset
 
@@ -24,8 +33,8 @@ DURATION = 40.0  # long enough for both levels of the steps to be held for 10 s
 @pytest.fixture(scope="module")
 def small():
     """The study on the 400 kPa level only, three laws, 40 s runs, two Monte Carlo draws."""
-    return rig_study.study(levels=("limit",), draws=2, monte_carlo_level="limit",
-                           duration=DURATION, workers=2, laws=("CSMC", "STA", "STA, conditioned"))
+    return rig_study.run(levels=("limit",), draws=2, monte_carlo_level="limit",
+                         duration=DURATION, workers=2, laws=("CSMC", "STA", "STA, conditioned"))
 
 
 # -- the feasible workspace -------------------------------------------------------------------
@@ -40,7 +49,7 @@ def test_the_holding_pressure_holds_the_arm_still():
     assert holding_pressure(1.0, model) == pytest.approx(981.0 * math.cos(1.0), rel=0.02)
 
 
-@pytest.mark.parametrize("limit", rig_study.LIMITS)
+@pytest.mark.parametrize("limit", LIMITS)
 def test_the_band_is_where_every_plant_within_5_percent_is_held_within_the_limit(limit):
     low, high = feasible_band(limit)
     nominal = preset("paper")
@@ -68,7 +77,7 @@ def test_a_wider_limit_gives_a_wider_band_and_no_limit_is_refused():
 @pytest.mark.parametrize("profile", ["sines", "steps"])
 def test_the_feasible_scenarios_stay_inside_the_400_kpa_band_and_the_paper_ones_do_not(profile):
     low, high = feasible_band(400.0)
-    for scenario, inside in ((rig_study.feasible_scenario(profile), True),
+    for scenario, inside in ((feasible_scenario(profile), True),
                              (rig_study.Case("ideal", "paper", profile, "CSMC").scenario(), False)):
         reference = make_reference(scenario.reference)
         q = [reference(t)[0] for t in np.linspace(0, scenario.plant.duration, 5001)]
@@ -161,12 +170,12 @@ def _score(rms, tv):
     return Score(rms, rms, tv, 0.0, 0.0, 0.0, math.nan, True)
 
 
-def _hand_study(table: dict) -> RigStudy:
+def _hand_study(table: dict) -> Result:
     scores = {}
     for (level, family, law), (sines, steps) in table.items():
         scores[(level, family, "sines", law)] = _score(*sines)
         scores[(level, family, "steps", law)] = _score(*steps)
-    return RigStudy({}, scores, {})
+    return Result({}, scores, {})
 
 
 def test_the_verdict_weighs_tracking_and_quiet_valves_alike():
@@ -188,7 +197,7 @@ def test_the_verdict_weighs_tracking_and_quiet_valves_alike():
 
 
 def test_the_section_states_the_scores_and_the_verdict(small):
-    text = "\n".join(rig_report.markdown(small))
+    text = "\n".join(rig_text.markdown(small))
     s = small.get("limit", "feasible", "steps", "STA")
     assert (f"| limit | STA | {fmt(s.rms_error)} | {fmt(s.max_error)} | "
             f"{fmt(s.total_variation)} |") in text
@@ -198,13 +207,13 @@ def test_the_section_states_the_scores_and_the_verdict(small):
     assert f"±400 kPa for q in {fmt(low)}–{fmt(high)} rad" in text
     # Change one number: the text follows.
     worse = replace(s, rms_error=0.5)
-    changed = RigStudy(small.bands, {**small.scores, ("limit", "feasible", "steps", "STA"): worse},
+    changed = Result(small.bands, {**small.scores, ("limit", "feasible", "steps", "STA"): worse},
                        small.monte_carlo)
-    assert "| limit | STA | 0.500 (lost) |" in "\n".join(rig_report.markdown(changed))
+    assert "| limit | STA | 0.500 (lost) |" in "\n".join(rig_text.markdown(changed))
 
 
 def test_the_figures_draw_the_band_and_the_scores(small, tmp_path):
-    drawn = rig_report.draw(small)
+    drawn = rig_figures.draw(small)
     assert set(drawn) == {"rig_workspace", "rig_laws"}  # no traces kept at level `limit`
     spans = [p for p in drawn["rig_workspace"].axes[0].patches]
     widths = sorted(round(p.get_width(), 6) for p in spans)
@@ -219,7 +228,7 @@ def test_the_figures_draw_the_band_and_the_scores(small, tmp_path):
 
 def test_the_report_takes_the_section_made(small, tmp_path, paper_runs):
     path = report.reproduce(tmp_path, runs=paper_runs, monte_carlo_runs=0, extras=False,
-                            draw=False, delays=False, maps=False, rig=small)
+                            draw=False, sections=[sections.RIG.made(small)])
     text = path.read_text()
     headings = [line for line in text.splitlines() if line.startswith("## ")]
     assert headings[-1] == "## The rig beyond the paper: which law on which rig"
@@ -239,12 +248,12 @@ def test_the_scan_names_the_smallest_lipschitz_constant_that_keeps_the_arm():
             ("ASTA", 0.5, "sines"): _score(1e-3, 1.0), ("ASTA", 0.5, "steps"): _score(1e-3, 1.0),
             ("ASTA", 1.0, "sines"): _score(1e-3, 1.0), ("ASTA", 1.0, "steps"): _score(1.0, 1.0),
             ("ASTA", 2.0, "sines"): _score(1e-3, 1.0), ("ASTA", 2.0, "steps"): _score(1e-3, 1.0)}
-    text = "\n".join(rig_report._scan(RigStudy({}, {}, {}, scan)))
+    text = "\n".join(rig_text._scan(Result({}, {}, {}, scan)))
     # STA needs 1, the ASTA loses the steps at 1: 2 is the smallest for both.
     assert "the smallest L that keeps the arm on both with every one of them is 2.00 rad/s²" in text
     assert "| STA | 0.500 | 1.00 (lost) | 1.00 | 0.00100 | 1.00 |" in text
     lost = {k: _score(1.0, 1.0) for k in scan}
-    assert "no L of the scan keeps the arm" in "\n".join(rig_report._scan(RigStudy({}, {}, {}, lost)))
+    assert "no L of the scan keeps the arm" in "\n".join(rig_text._scan(Result({}, {}, {}, lost)))
 
 
 def test_the_windup_sentence_compares_each_law_with_the_valves_limit():
@@ -253,7 +262,7 @@ def test_the_windup_sentence_compares_each_law_with_the_valves_limit():
 
     scores = {("limit", "paper", p, law): wound(w) for p in ("sines", "steps")
               for law, w in (("STA", 4000.0), ("STA, conditioned", 60.0))}
-    text = "\n".join(rig_report._windup(RigStudy({}, scores, {})))
+    text = "\n".join(rig_text._windup(Result({}, scores, {})))
     assert "every law loses the arm" in text
     assert "at `limit`: STA = 4000; STA, conditioned = 60.0 (the valves stop at 400 kPa)" in text
     assert "Past what the valves can give: STA." in text

@@ -1,0 +1,8 @@
+"""Robustness maps: the tracking error over two parameters at a time, from sweeps.
+
+Like every side study of the report: :func:`.study.run` → :class:`.study.Result` (its
+``to_dict()`` goes into ``metrics.json``), :func:`.text.markdown` (the report's section),
+:func:`.figures.figures` (its PNG files).
+"""
+
+__all__ = ["study", "text", "figures"]
