@@ -1,16 +1,16 @@
 """Figures of merit of one closed-loop run, computed from its traces alone. No ROS here.
 
-Everything here reads only the arrays of a :class:`~pam_arm_analysis.loop.simulate.Run` (``t``, ``q``,
-``q_d``, ``e``, ``s``, ``delta_p``, and ``qdot``/``tau`` for their chattering), so a run
-simulated offline and a run read back from a bag are measured by the same code. The time
-grid need not be uniform: each sample is taken to hold until the next one (zero-order hold,
-as the plant holds ΔP), the last for the median step.
+Everything here reads only the arrays of a :class:`~pam_arm_analysis.loop.simulate.Run`
+(``t``, ``q``, ``q_d``, ``e``, ``s``, ``delta_p``, and ``qdot``/``tau`` for their
+chattering), so a run simulated offline and a run read back from a bag are measured by the
+same code. The time grid need not be uniform: each sample is taken to hold until the next
+one (zero-order hold, as the plant holds ΔP), the last for the median step.
 
 Choices, and why
 ----------------
 * **Tracking**: RMS and max |e| over t ≥ ``settle`` (default :data:`SETTLE` = 10 s, as
-  :func:`~pam_arm_analysis.loop.simulate.simulate_batch`), so the reaching phase from q0 = 1 rad does
-  not dominate the figure of the tracking itself.
+  :func:`~pam_arm_analysis.loop.simulate.simulate_batch`), so the reaching phase from q0 =
+  1 rad does not dominate the figure of the tracking itself.
 * **Chattering index**: the total variation of ΔP per second, Σ_k |ΔP_{k+1} − ΔP_k| / T over
   the whole run (T = the run's length; the same definition as ``simulate_batch``). A relay
   that flips every few steps scores 2k/b ≈ 100 kPa per flip; a smooth command scores about
@@ -50,9 +50,9 @@ import numpy as np
 
 from pam_arm_sim.model import TABLE_2
 
-__all__ = ["Metrics", "StepResponse", "compute", "detect_steps", "step_responses",
+__all__ = ["Metrics", "StepResponse", "compute", "detect_steps", "step_responses", "P0", "SETTLE",
            "tracking_error", "total_variation_rate", "high_frequency_share", "high_frequency",
-           "time_above", "disturbance", "P0", "SETTLE", "UNITS"]
+           "time_above", "disturbance"]
 
 #: P0 of Table 2 [kPa] (P0b = P0t): |ΔP| above it means a negative absolute pressure.
 P0 = TABLE_2.P0b
@@ -223,8 +223,7 @@ def high_frequency(t, x, cutoff: float = 10.0, settle: float = 0.0,
 
 
 def high_frequency_share(t, x, cutoff: float = 10.0, settle: float = 0.0) -> float:
-    """Share of the power of x above ``cutoff`` [Hz] over t ≥ ``settle``; see
-    :func:`high_frequency`."""
+    """Share of the power of x above ``cutoff`` [Hz] over t ≥ ``settle``: :func:`high_frequency`."""
     return high_frequency(t, x, cutoff, settle)[0]
 
 

@@ -1,5 +1,5 @@
-"""A recorded pam-arm run back as a :class:`pam_arm_analysis.loop.simulate.Run`, so that the metrics and
-the report analyse bags with the same code as offline runs.
+"""A recorded pam-arm run back as a :class:`pam_arm_analysis.loop.simulate.Run`, so that the
+metrics and the report analyse bags with the same code as offline runs.
 
 The bag's messages are decoded with the generated message classes
 (``rclpy.serialization.deserialize_message``), hence this module apart from the ROS-free
@@ -43,7 +43,7 @@ from pam_arm_common.schema import from_parameters, specs
 from pam_arm_common.simtime import stamp_to_ns
 from pam_arm_sim.plant import Plant, PlantConfig
 
-__all__ = ["read_run", "run_topics", "RUN_TOPICS"]
+__all__ = ["read_run"]
 
 #: The topics a run is made of, by their relative names.
 RUN_TOPICS = (JOINT_STATES, REFERENCE, DELTA_P, CONTROLLER_STATE)

@@ -5,15 +5,16 @@ No ROS here.
 section 4 — or takes runs already made (e.g. read back from bags) — plus a few runs that test
 the paper's side remarks (k = 2, the λ that eq. 30 really asks for) and a Monte Carlo study,
 and writes a folder with ``report.md``, ``metrics.json`` and PNG figures. Every number in
-the report comes from :mod:`pam_arm_analysis.loop.metrics`; every verdict is decided from those numbers
-by a rule written beside it, so a change in the numerics changes the verdicts with it.
+the report comes from :mod:`pam_arm_analysis.loop.metrics`; every verdict is decided from
+those numbers by a rule written beside it, so a change in the numerics changes the verdicts
+with it.
 
 The parts: the runs and their measurements (:mod:`pam_arm_analysis.paper.study`), the
 claims (:mod:`pam_arm_analysis.paper.claims`), the figures
 (:mod:`pam_arm_analysis.paper.figures`) and the side studies
 (:mod:`pam_arm_analysis.paper.studies`: delay, robustness maps, rig), each a
-:class:`~pam_arm_analysis.paper.sections.Section`; this module writes them out, the report one function per part
-(:data:`PARTS`).
+:class:`~pam_arm_analysis.paper.sections.Section`; this module writes them out, the report
+one function per part (:data:`PARTS`).
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from pam_arm_analysis.paper.study import (
 )
 from pam_arm_common.names import CONTROLLER_NODE, PLANT_NODE
 
-__all__ = ["reproduce", "markdown", "Contents", "PARTS"]
+__all__ = ["reproduce", "markdown"]
 
 
 @dataclass
@@ -95,8 +96,9 @@ def _settings(c: Contents) -> list[str]:
         f"by the paper), CSMC k = {ctl('csmc.gain', 1.0)}, STA λ = {ctl('sta.gain', 2.0)}, "
         f"W = {ctl('sta.integral_gain', 1.0)}, ρ = {ctl('sta.exponent', 0.5)}; the "
         "controller cancels the nominal f0",
-        f"- metrics (`pam_arm_analysis/loop/metrics.py`): tracking over t ≥ {m.settle:g} s; chattering "
-        f"index = total variation of ΔP per second over the whole run, and the RMS of ΔP above "
+        "- metrics (`pam_arm_analysis/loop/metrics.py`): tracking over t ≥ "
+        f"{m.settle:g} s; chattering index = total variation of ΔP per second over the whole "
+        "run, and the RMS of ΔP above "
         f"{m.cutoff:g} Hz; reaching = first |s| ≤ {m.s_threshold:g} rad/s after a step, "
         f"settled = from then on |s| ≤ {m.s_threshold:g} until the next step; |e| settled = "
         f"≤ {m.e_tolerance:g} rad",

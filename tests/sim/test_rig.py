@@ -50,7 +50,8 @@ def test_every_rig_parameter_defaults_to_the_paper():
 @pytest.mark.parametrize("tau, ok", [(0.0, True), (0.0005, False), (0.001, True), (0.02, True)])
 def test_a_lag_shorter_than_one_step_is_refused(tau, ok):
     if ok:
-        assert from_parameters(PlantConfig, {"pressure_time_constant": tau}).pressure_time_constant == tau
+        config = from_parameters(PlantConfig, {"pressure_time_constant": tau})
+        assert config.pressure_time_constant == tau
     else:
         with pytest.raises(ValueError, match="pressure_time_constant = 0.0005: must be 0"):
             from_parameters(PlantConfig, {"pressure_time_constant": tau})

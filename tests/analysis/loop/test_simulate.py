@@ -1,4 +1,5 @@
-"""The closed loop offline (pam_arm_analysis.loop.simulate): the paper's scenarios, batch = single runs."""
+"""The closed loop offline (pam_arm_analysis.loop.simulate): the paper's scenarios, batch =
+single runs."""
 
 from __future__ import annotations
 

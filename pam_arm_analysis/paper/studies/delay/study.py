@@ -2,8 +2,8 @@
 
 The plant applies each ΔP ``command_delay`` later (a whole number of steps, zeros at the
 start: :meth:`pam_arm_sim.plant.Plant.step`), as a real link between a controller and its rig
-would. Everything here is :func:`pam_arm_analysis.loop.simulate.simulate` on the paper's scenarios with
-that one parameter changed, measured by :mod:`pam_arm_analysis.loop.metrics`:
+would. Everything here is :func:`pam_arm_analysis.loop.simulate.simulate` on the paper's
+scenarios with that one parameter changed, measured by :mod:`pam_arm_analysis.loop.metrics`:
 
 * **table**: for delays of 0, 1, 2, 5 and 10 ms, CSMC and STA on the sines (eq. 32, 100 s)
   and the steps (60 s): the tracking error and the chattering of the command;
@@ -12,9 +12,9 @@ that one parameter changed, measured by :mod:`pam_arm_analysis.loop.metrics`:
 Definitions, and why
 --------------------
 * **Tracking error**: on the sines, the RMS of e over t ≥ 10 s (the reaching phase from
-  q0 = 1 rad excluded, as in :func:`pam_arm_analysis.loop.metrics.compute`); on the steps, the RMS of e
-  over the last 10 s of each level (0-20 s and 20-60 s), i.e. how well each level is held
-  once reached, plus the overshoot after the 100° step.
+  q0 = 1 rad excluded, as in :func:`pam_arm_analysis.loop.metrics.compute`); on the steps,
+  the RMS of e over the last 10 s of each level (0-20 s and 20-60 s), i.e. how well each
+  level is held once reached, plus the overshoot after the 100° step.
 * **Chattering**: the total variation of ΔP per second and the RMS of ΔP above 10 Hz
   (:mod:`pam_arm_analysis.loop.metrics`), on the controller's command.
 * **Stops tracking**: on the sines, an RMS error (t ≥ 10 s) above

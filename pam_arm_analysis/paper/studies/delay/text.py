@@ -11,7 +11,7 @@ from pam_arm_analysis.loop.metrics import SETTLE
 from pam_arm_analysis.paper.studies.delay.study import Result
 from pam_arm_common.names import PAPER_LAWS
 
-__all__ = ["markdown", "boundary_sentence"]
+__all__ = ["markdown"]
 
 
 def boundary_sentence(st: Result, law: str) -> str:

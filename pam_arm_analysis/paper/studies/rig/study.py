@@ -9,7 +9,8 @@ stays where the valves can hold the arm against gravity (:mod:`.workspace`), and
 run against the truth (the plant's q, not what the encoder says):
 
 * **tracking**: RMS and max of e = q − q_d over t ≥ 10 s on the sines and over the last
-  10 s of each level on the steps (:func:`~pam_arm_analysis.paper.studies.tracking.tracking_window`);
+  10 s of each level on the steps
+  (:func:`~pam_arm_analysis.paper.studies.tracking.tracking_window`);
 * **chattering**: the total variation of the command ΔP per second and the share of its
   power above 10 Hz (:mod:`pam_arm_analysis.loop.metrics`);
 * **saturation**: the time the command is at or past the valves' limit;
@@ -43,8 +44,7 @@ from pam_arm_common.names import PROFILES
 from pam_arm_sim.model import Model, preset
 from pam_arm_sim.plant import PlantConfig
 
-__all__ = ["E_TOLERANCE", "law_variants", "Score", "score", "Case", "run_case", "Result", "run",
-           "verdict"]
+__all__ = ["E_TOLERANCE", "Score", "score", "Case", "run_case", "Result", "run", "verdict"]
 
 #: |e| counted as recovered [rad] (0.57°).
 E_TOLERANCE = 0.01
@@ -253,8 +253,9 @@ def run(levels=tuple(RIG_LEVELS), draws: int = MONTE_CARLO_DRAWS, seed: int = 0,
         laws: tuple | None = None) -> Result:
     """Run the study on ``levels`` with ``draws`` Monte Carlo draws on ``monte_carlo_level``
     (δ from ``seed``, noise seed = the draw's index), on ``workers`` processes of the sweep's
-    :class:`~pam_arm_analysis.sweeps.engine.Engine` (default: the CPU count); every run ``duration`` seconds long if given (tests), else its scenario's;
-    the laws of :func:`law_variants` named in ``laws`` (default: all)."""
+    :class:`~pam_arm_analysis.sweeps.engine.Engine` (default: the CPU count); every run
+    ``duration`` seconds long if given (tests), else its scenario's; the laws of
+    :func:`law_variants` named in ``laws`` (default: all)."""
     import time
 
     progress = progress or quiet

@@ -38,7 +38,7 @@ from pam_arm_analysis.sweeps.sweep_spec import SweepSpec, parse
 from pam_arm_common.names import CONTROLLER_NODE, PAPER_LAWS, PLANT_NODE
 from pam_arm_control.law import SuperTwisting, sta_conditions
 
-__all__ = ["Axis", "Definition", "MAPS", "Result", "run", "sweep_spec", "eq30_lambda_min",
+__all__ = ["Definition", "MAPS", "Result", "run", "sweep_spec", "eq30_lambda_min",
            "eq30_holds", "W_MIN", "EQ30_BOUNDS"]
 
 #: The metric of every map: RMS of the true e over t ≥ :data:`SETTLE` [rad].

@@ -204,8 +204,9 @@ def markdown(rm: Result, pictures: Sequence[str] = ()) -> list[str]:
     lines = [
         "## Robustness maps",
         "",
-        f"{len(rm.definitions)} sweeps (`pam_arm_analysis.paper.studies.robustness`, run by the machinery "
-        f"of `pam-arm sweep` on {rm.workers} local process{'es' if rm.workers > 1 else ''}, "
+        f"{len(rm.definitions)} sweeps (`pam_arm_analysis.paper.studies.robustness`, run by "
+        f"the machinery of `pam-arm sweep` on {rm.workers} local "
+        f"process{'es' if rm.workers > 1 else ''}, "
         f"seed {rm.seed}, {runs} runs in "
         f"{sum(rm.wall_time.values()):.0f} s), each a grid of two parameters, everything else "
         "as in the paper's runs. The sines of eq. 32 run for "
@@ -213,7 +214,8 @@ def markdown(rm: Result, pictures: Sequence[str] = ()) -> list[str]:
            if rm.duration < 100.0 else f"{rm.duration:g} s")
         + f"; RMS e over t ≥ {rm.settle:g} s. Each map shows the median and the worst draw of "
         "every cell; each run draws its own δ_i (a generator per run, spawned from the seed), "
-        "so neighbouring cells differ by their draws too. A cell *tracks* when its worst draw's RMS e is at most "
+        "so neighbouring cells differ by their draws too. A cell *tracks* when its worst "
+        "draw's RMS e is at most "
         f"{fmt(rm.threshold * 1e3)} mrad (the delay study's threshold; edged in white on the "
         "maps). Every cell's median and worst are in `metrics.json` "
         "(`robustness_maps`).",
