@@ -52,7 +52,7 @@ from pam_arm_common.simtime import stamp_to_ns
 from pam_arm_control.law import ControllerConfig
 from pam_arm_sim.plant import Plant, PlantConfig
 
-__all__ = ["read_run", "run_topics", "NotARunError"]
+__all__ = ["read_run", "NotARunError"]
 
 #: The topics a run is made of, by their relative names: the first two are needed, and one
 #: of the controller's two; ``plant_state`` adds the truth.

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from pam_arm_analysis.loop import metrics
-from pam_arm_analysis.loop.metrics import SETTLE
 from pam_arm_analysis.loop.simulate import Run
 from pam_arm_common.names import PLANT_NODE
 
@@ -115,7 +114,7 @@ class RunMeasures:
 def settle_time(t: np.ndarray) -> float:
     """Where the settled window of a run sampled at ``t`` [s] starts (module docstring)."""
     duration = float(t[-1] - t[0]) + (float(t[1] - t[0]) if len(t) > 1 else 0.0)
-    return float(t[0]) + min(SETTLE, duration / 2.0)
+    return metrics.settled_from(duration, float(t[0]))
 
 
 def scored(run: Run) -> Run:

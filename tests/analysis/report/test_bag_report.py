@@ -24,8 +24,7 @@ from pam_arm_analysis.report import ReportError, measure, report
 from pam_arm_analysis.report.figures import draw
 from pam_arm_analysis.report.measures import METRICS, scored, settle_time
 from pam_arm_bag import BagReader, BagWriter
-from pam_arm_common.names import (CONTROLLER_STATE, DELTA_P, JOINT_STATES, PLANT_STATE,
-                                  RECORDER_NODE, REFERENCE)
+from pam_arm_common.names import (CONTROLLER_STATE, DELTA_P, JOINT_STATES, RECORDER_NODE, REFERENCE)
 from pam_arm_common.ros.process import run
 
 BAGS = Path(__file__).resolve().parents[3] / "bags"
