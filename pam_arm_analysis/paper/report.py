@@ -330,11 +330,15 @@ def reproduce(output: Path, runs: dict[str, Run] | None = None,
     pictures = []
     if draw:
         progress("drawing the figures")
+        begun = time.perf_counter()
         pictures = figures(st, output)
+        progress(f"figures: {len(pictures)} drawn in {time.perf_counter() - begun:.1f} s")
     made = []
     for section in sections:
+        begun = time.perf_counter()
         result = section.result if section.result is not None else section.run(st, progress)
         made.append((section, result, section.figures(result, output) if draw else []))
+        progress(f"{section.key}: done in {time.perf_counter() - begun:.1f} s")
     contents = Contents(st, found, pictures, wall_time=time.perf_counter() - start,
                         studies=made)
     (output / "metrics.json").write_text(json.dumps(_clean(_document(contents)), indent=2,
