@@ -7,11 +7,11 @@ STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 # Graphs started by make talk to this machine only; each command claims its own domain id.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: demo test bench soak fuzz clean
+.PHONY: demo test lint bench soak fuzz clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet -e '.[test,bench,live,sweep]'
+	$(BIN)/python -m pip install --quiet -e '.[test,bench,live,sweep,lint]'
 	rm -f $(VENV)/.installed-* && touch $@
 
 demo: $(STAMP)
@@ -19,6 +19,12 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# ruff (pycodestyle, pyflakes, isort, bugbear, pyupgrade, numpy docstrings) and mypy on the
+# pure modules; CI runs it before the tests.
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 bench: $(STAMP)
 	for b in offline graph recorder bridge sweep; do $(BIN)/python benchmarks/$$b.py || exit 1; done

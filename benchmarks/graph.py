@@ -36,6 +36,7 @@ from pam_arm_common.isolation import claim_domain
 DOMAIN = claim_domain()
 
 import rclpy  # noqa: E402  (after the domain is claimed)
+import sameio  # noqa: E402  (benchmarks/, beside this script)
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -43,7 +44,6 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
-import sameio  # noqa: E402  (benchmarks/, beside this script)
 from pam_arm import graph  # noqa: E402
 from pam_arm_common.ros.qos import LOOP_QOS  # noqa: E402
 from pam_arm_common.ros.realtime import settle_garbage_collector  # noqa: E402

@@ -50,9 +50,9 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.subscription import Subscription  # noqa: E402
 from rclpy.task import Future  # noqa: E402
+from sameio import cpu_seconds  # noqa: E402  (benchmarks/, beside this script)
 
 from pam_arm import graph  # noqa: E402
-from sameio import cpu_seconds  # noqa: E402  (benchmarks/, beside this script)
 from pam_arm_common.ros.messages import message_class  # noqa: E402
 from pam_arm_common.ros.qos import LOOP_QOS  # noqa: E402
 

@@ -1,18 +1,18 @@
 """``pam-arm``: the umbrella command.
 
-    pam-arm run      the whole graph, in one process or as processes
-    pam-arm param    list/get/set/describe/dump a running node's parameters (like ``ros2 param``)
-    pam-arm lifecycle get/list/set a managed node's lifecycle state (like ``ros2 lifecycle``)
-    pam-arm status   every node's /diagnostics, once
-    pam-arm simulate the closed loop offline, no ROS: metrics of one run
-    pam-arm demo     the paper's four runs through the graph, recorded, and the report
-    pam-arm report   any recorded runs measured and drawn, side by side
-    pam-arm paper    the paper reproduced from its four runs (claims, figures, studies)
-    pam-arm params   the path of a ready-made parameter file (the paper's runs)
-    pam-arm bag      info / reindex a bag
-    pam-arm replay   a bag onto the graph (pam-arm-replay); with --live, to Foxglove
-    pam-arm sweep    many offline runs over a grid of parameters, on processes or Dask
-    pam-arm tune     tune the controller's gains over Monte Carlo draws (differential evolution)
+pam-arm run      the whole graph, in one process or as processes
+pam-arm param    list/get/set/describe/dump a running node's parameters (like ``ros2 param``)
+pam-arm lifecycle get/list/set a managed node's lifecycle state (like ``ros2 lifecycle``)
+pam-arm status   every node's /diagnostics, once
+pam-arm simulate the closed loop offline, no ROS: metrics of one run
+pam-arm demo     the paper's four runs through the graph, recorded, and the report
+pam-arm report   any recorded runs measured and drawn, side by side
+pam-arm paper    the paper reproduced from its four runs (claims, figures, studies)
+pam-arm params   the path of a ready-made parameter file (the paper's runs)
+pam-arm bag      info / reindex a bag
+pam-arm replay   a bag onto the graph (pam-arm-replay); with --live, to Foxglove
+pam-arm sweep    many offline runs over a grid of parameters, on processes or Dask
+pam-arm tune     tune the controller's gains over Monte Carlo draws (differential evolution)
 """
 
 from __future__ import annotations
@@ -44,7 +44,8 @@ __all__ = ["main", "parser"]
 def _sweep_error(exc, spec: str) -> int:
     """One ``error:`` line for an error of a sweep or a tuning: 2 for a mistake in what was
     given (the spec, an option, the output folder), 1 for what is missing around it (a
-    scheduler that does not answer, an extra not installed)."""
+    scheduler that does not answer, an extra not installed).
+    """
     from pam_arm_analysis.sweeps.errors import ExtraMissing, SchedulerError, SpecError
 
     print(f"error: {spec}: {exc}" if isinstance(exc, SpecError) else f"error: {exc}",

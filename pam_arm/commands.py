@@ -110,7 +110,8 @@ def _strict(value):
 
 def _offline_scenario(args):
     """The scenario of ``pam-arm simulate``: the paper's duration of the profile unless
-    ``--duration`` says otherwise; UsageError for a node or value the loop refuses."""
+    ``--duration`` says otherwise; UsageError for a node or value the loop refuses.
+    """
     from pam_arm_analysis.loop.scenarios import NODE_CONFIGS, Scenario
 
     params = _run_parameters(args)

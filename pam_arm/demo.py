@@ -38,8 +38,8 @@ def _record(scenario: Scenario, bag: Path, processes: bool) -> int:
 
 def demo(output: Path, processes: bool = False) -> int:
     """Run, record and report; returns the exit code."""
-    from pam_arm_analysis.paper.report import reproduce
     from pam_arm_analysis.loop.runs import read_run
+    from pam_arm_analysis.paper.report import reproduce
     from pam_arm_common.isolation import claim_domain
 
     if "ROS_DOMAIN_ID" not in os.environ:

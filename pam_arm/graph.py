@@ -57,7 +57,8 @@ _PUBLISHES = {PLANT_NODE: (JOINT_STATES, PLANT_STATE, CLOCK.lstrip("/")),
 def _recorded(parameters: dict[str, dict]) -> dict[str, dict]:
     """The parameters with every loop node waiting for the recorder before its first message:
     discovery between processes can take seconds (LOCALHOST discovery), and a node that
-    started without it would leave the first messages of its topics out of the bag."""
+    started without it would leave the first messages of its topics out of the bag.
+    """
     out = dict(parameters)
     recorded = {t.rsplit("/", 1)[-1] for t in parameters.get(RECORDER_NODE, {}).get("topics", ())}
     for name in LOOP_NODES:
@@ -71,7 +72,8 @@ def _recorded(parameters: dict[str, dict]) -> dict[str, dict]:
 def build(context: rclpy.Context, parameters: dict[str, dict], namespace: str | None = None,
           record: Path | None = None, live: bool = False) -> list[Node]:
     """The graph's nodes in ``context``, the recorder first so it sees the run from t = 0;
-    with ``live`` the Foxglove bridge too."""
+    with ``live`` the Foxglove bridge too.
+    """
     from pam_arm_control.node import ControllerNode
     from pam_arm_reference.node import ReferenceNode
     from pam_arm_sim.node import PlantNode

@@ -28,7 +28,8 @@ ACTIONS = ("get", "list", "set")
 
 class LifecycleClientNode(ClientNode):
     """Runs one ``pam-arm lifecycle`` action against node ``remote``, then completes
-    ``finished`` with the exit code of the module docstring."""
+    ``finished`` with the exit code of the module docstring.
+    """
 
     awaited = "lifecycle services"
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import difflib
 import sys
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import yaml
 
@@ -34,7 +34,8 @@ def closest(name: str, known: Iterable[str]) -> str:
 
 def node_values(pairs: Iterable[str]) -> dict[str, dict]:
     """``NODE:NAME=VALUE`` strings → {node: {name: value}}, values read as YAML numbers,
-    strings and lists are typed (:func:`pam_arm_common.param_text.parse`)."""
+    strings and lists are typed (:func:`pam_arm_common.param_text.parse`).
+    """
     out: dict[str, dict] = {}
     for pair in pairs:
         node, sep, rest = pair.partition(":")
@@ -63,7 +64,8 @@ def check_names(parameters: dict[str, dict], configs: dict[str, type]) -> None:
     """UsageError unless each parameter of a node in ``configs`` (node → config class) is
     one its schema declares (``use_sim_time``, every node's, too) and its value keeps the
     rules of that parameter alone (the rules between parameters are the node's to check:
-    a params file may give the others)."""
+    a params file may give the others).
+    """
     from pam_arm_common.schema import specs
 
     for node, values in parameters.items():
@@ -111,7 +113,8 @@ def _sections(path: Path) -> dict:
 def warn_unknown_sections(path: Path | None, nodes: Iterable[str]) -> None:
     """Warn (stderr) about each section of the params file ``path`` that names no node of
     ``nodes`` (wildcard sections such as ``/**`` match any); UsageError for a file that
-    cannot be read."""
+    cannot be read.
+    """
     if path is None:
         return
     nodes = list(nodes)

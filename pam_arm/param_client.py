@@ -32,7 +32,8 @@ _TYPE_NAMES = {v: k.removeprefix("PARAMETER_").lower()
 
 class ParamClientNode(ClientNode):
     """Runs one ``pam-arm param`` action against node ``remote``, then completes
-    ``finished``; ``exit_code`` is then that of the module docstring."""
+    ``finished``; ``exit_code`` is then that of the module docstring.
+    """
 
     awaited = "parameter services"
 

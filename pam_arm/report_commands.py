@@ -1,5 +1,6 @@
 """``pam-arm report`` (any recorded runs, side by side) and ``pam-arm paper`` (the paper
-reproduced from its four runs): their arguments and what they run."""
+reproduced from its four runs): their arguments and what they run.
+"""
 
 from __future__ import annotations
 

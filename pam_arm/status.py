@@ -28,7 +28,8 @@ LISTEN = 10.0
 class StatusNode(Node):
     """Listens to ``/diagnostics`` until every node publishing it has been heard, or for
     ``listen`` seconds of wall time at most, then completes ``finished``; ``statuses`` holds
-    the latest status of each name; ``exit_code`` is 1 when nothing was heard."""
+    the latest status of each name; ``exit_code`` is 1 when nothing was heard.
+    """
 
     def __init__(self, listen: float = LISTEN, **kwargs) -> None:
         super().__init__("pam_arm_status", start_parameter_services=False, **kwargs)

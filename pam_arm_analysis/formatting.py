@@ -1,11 +1,12 @@
 """How the report writes numbers, names and tables: significant digits, the laws' labels,
-degrees, markdown tables, progress lines. No ROS here."""
+degrees, markdown tables, progress lines. No ROS here.
+"""
 
 from __future__ import annotations
 
 import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from pam_arm_common.names import LAWS
 
@@ -27,7 +28,8 @@ def quiet(message: str) -> None:
 
 def ticker(progress: Progress, what: str, every: float = 1.0) -> Callable[[int, int], None]:
     """A ``progress(k, n)`` for the simulators that tells ``progress`` how far ``what`` is,
-    at most once per ``every`` seconds of wall time, so that short runs stay quiet."""
+    at most once per ``every`` seconds of wall time, so that short runs stay quiet.
+    """
     last = [time.perf_counter()]
 
     def tick(k: int, n: int) -> None:

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator, NamedTuple
+from typing import NamedTuple
 
 import lz4.frame
 import zstandard
@@ -73,7 +74,8 @@ def _damaged_error(path: Path, at: int, exc: Exception) -> CorruptBagError:
 
 def damaged_chunks(path: Path) -> list[Damaged]:
     """Every chunk of ``path`` whose bytes do not check out (each chunk is decompressed and
-    its CRC checked: about the cost of reading the file once)."""
+    its CRC checked: about the cost of reading the file once).
+    """
     found: list[Damaged] = []
     for _ in records(path, found):
         pass

@@ -1,12 +1,13 @@
 """``pam-arm bag info``: a text summary of a bag in the layout of ``ros2 bag info``, plus the
-stored parameters and the QoS of each topic. No ROS here."""
+stored parameters and the QoS of each topic. No ROS here.
+"""
 
 from __future__ import annotations
 
 import json
 import os
-from datetime import datetime, timezone
-from typing import Iterable
+from collections.abc import Iterable
+from datetime import UTC, datetime
 
 from pam_arm_bag.metadata import TopicInfo
 from pam_arm_bag.reader import BagReader
@@ -23,7 +24,7 @@ def _format_size(n: float) -> str:
 
 
 def _format_time(ns: int) -> str:
-    dt = datetime.fromtimestamp(ns // 1_000_000_000, tz=timezone.utc)
+    dt = datetime.fromtimestamp(ns // 1_000_000_000, tz=UTC)
     return (f"{dt.strftime('%b %d %Y %H:%M:%S')}.{ns % 1_000_000_000:09d} "
             f"({ns // 1_000_000_000}.{ns % 1_000_000_000:09d})")
 
@@ -83,7 +84,8 @@ def info(path: str | os.PathLike, damaged: list | None = None) -> str:
     parameters, the QoS of each topic, and what is damaged or lost.
 
     ``damaged`` is :meth:`BagReader.damaged_chunks`'s answer when the caller has it already
-    (None: every chunk is checked here)."""
+    (None: every chunk is checked here).
+    """
     with BagReader(path) as reader:
         damaged = reader.damaged_chunks() if damaged is None else damaged
         lines = [_field("Files", (str(p.name) for p in reader.files)),

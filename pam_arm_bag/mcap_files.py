@@ -11,9 +11,10 @@ from __future__ import annotations
 import os
 import re
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO, Iterator
+from typing import Any, BinaryIO
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
@@ -70,7 +71,8 @@ def finish_mcap(file: BinaryIO, writer: Writer) -> None:
 @dataclass
 class McapFile:
     """What one MCAP file of a bag holds: from its summary, or from its data section read up
-    to the first record that is cut off or damaged."""
+    to the first record that is cut off or damaged.
+    """
 
     path: Path
     size: int
@@ -91,13 +93,15 @@ class McapFile:
     @property
     def entry(self) -> tuple[str, int, int, int]:
         """(file name, message count, first and last log time [ns]), as
-        :func:`pam_arm_bag.metadata.bag_metadata` takes a file."""
+        :func:`pam_arm_bag.metadata.bag_metadata` takes a file.
+        """
         return self.path.name, self.message_count, self.start, self.end
 
 
 class _Whole:
     """A file whose reads return all that was asked or raise EndOfFile. The stream reader
-    reads what there is, and would hand on a record cut off by the end of the file."""
+    reads what there is, and would hand on a record cut off by the end of the file.
+    """
 
     def __init__(self, file: BinaryIO) -> None:
         self.file = file
@@ -143,7 +147,8 @@ def complete_records(path: Path, damaged: list | None = None
 
 def read_mcap(path: Path, allow_truncated: bool = False) -> McapFile:
     """Read one file's header and summary (or its data section); BagError when it is not a
-    readable rosbag2 MCAP file."""
+    readable rosbag2 MCAP file.
+    """
     try:
         size = path.stat().st_size
     except FileNotFoundError:
@@ -191,7 +196,8 @@ def read_mcap(path: Path, allow_truncated: bool = False) -> McapFile:
 
 def _scan(file: McapFile) -> McapFile:
     """``file`` filled from its data section: no summary (or one without statistics), or a
-    file cut off."""
+    file cut off.
+    """
     for record, inner, _ in complete_records(file.path):
         for r in inner if inner is not None else (record,):
             if isinstance(r, Message):
@@ -214,5 +220,6 @@ def _split_index(path: Path) -> tuple:
 
 def split_files(folder: Path) -> list[Path]:
     """The ``.mcap`` files of a folder in the order of a split bag (``<name>_0.mcap``,
-    ``<name>_1.mcap`` …, then any others by name)."""
+    ``<name>_1.mcap`` …, then any others by name).
+    """
     return sorted(folder.glob("*.mcap"), key=_split_index)

@@ -14,9 +14,10 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import yaml
 
@@ -103,7 +104,8 @@ def qos_to_yaml(profiles: Sequence[Qos]) -> str:
 
 def qos_from_yaml(text: str) -> tuple[Qos, ...]:
     """Parse a channel's ``offered_qos_profiles`` (any metadata version); ValueError
-    when it is not YAML."""
+    when it is not YAML.
+    """
     if not text:
         return ()
     try:
@@ -151,7 +153,8 @@ def _scalar(value: Any) -> str:
 
 def emit(node: Any, indent: int = 0) -> str:
     """Block-style YAML of nested dicts/lists/scalars, laid out like yaml-cpp: 2-space
-    indents, ``- `` items, ``[]`` / ``~`` for empty lists / maps, no final newline."""
+    indents, ``- `` items, ``[]`` / ``~`` for empty lists / maps, no final newline.
+    """
     return "\n".join(_emit_lines(node, indent))
 
 

@@ -12,8 +12,9 @@ of the run. ``mcap info`` and Foxglove's metadata panel show them as they are.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 __all__ = ["PARAMETERS_RECORD", "ParameterSnapshot", "parameters_record",
            "snapshot_from_record"]
@@ -36,7 +37,8 @@ class ParameterSnapshot:
 def parameters_record(node: str, values: Mapping[str, Any], log_time: int,
                       reason: str = "") -> dict[str, str]:
     """The record's keys and values for a snapshot of all of ``node``'s parameters (values
-    JSON-encodable: bool, int, float, str, lists of those, bytes) taken at ``log_time``."""
+    JSON-encodable: bool, int, float, str, lists of those, bytes) taken at ``log_time``.
+    """
     record = {"node": node, "log_time": str(int(log_time)), "reason": reason}
     for name, value in values.items():
         value = list(value) if isinstance(value, (bytes, bytearray, tuple)) else value
@@ -48,7 +50,8 @@ def parameters_record(node: str, values: Mapping[str, Any], log_time: int,
 
 def snapshot_from_record(record: Mapping[str, str]) -> ParameterSnapshot:
     """The snapshot a record holds; a value that is not JSON is kept as its text, a missing or
-    unreadable ``log_time`` is 0."""
+    unreadable ``log_time`` is 0.
+    """
     params = {}
     for key, text in record.items():
         if key.startswith(_PARAM):

@@ -1,11 +1,13 @@
 """The parameters of the graph's other nodes, for the recorder: read through each node's
 parameter services when it appears, then followed through ``/parameter_events``, and stored
-in the bag as snapshots (:mod:`pam_arm_bag.parameters`)."""
+in the bag as snapshots (:mod:`pam_arm_bag.parameters`).
+"""
 
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters, ListParameters
@@ -48,7 +50,8 @@ class PeerParameters:
 
     def poll(self) -> None:
         """Start following nodes that appeared, forget those that left, and ask the ones
-        whose services are ready (again, once a request went unanswered for 5 s)."""
+        whose services are ready (again, once a request went unanswered for 5 s).
+        """
         present = set()
         for name, namespace in self._node.get_node_names_and_namespaces():
             fqn = (namespace.rstrip("/") + "/" + name) if namespace != "/" else "/" + name

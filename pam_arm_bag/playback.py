@@ -1,13 +1,15 @@
 """The timing of a replay: the timeline the player publishes on, with its ``/clock`` ticks,
 and the bag read ahead by a thread so that decompressing a chunk does not make a message
-late. No node here: :mod:`pam_arm_bag.replay` drives these."""
+late. No node here: :mod:`pam_arm_bag.replay` drives these.
+"""
 
 from __future__ import annotations
 
 import queue
 import threading
 import time
-from typing import Any, Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
 
 from pam_arm_common.names import CLOCK
 from pam_arm_common.ros.messages import topic_class
@@ -82,7 +84,8 @@ def prefetched(messages: Iterable[Any], should_stop: Callable[[], bool],
                depth: int = 50_000) -> Iterator[Any]:
     """The messages, read ahead by a thread: decompressing a chunk then happens while the
     player sleeps between messages, not in front of the next one. Raises Stopped when
-    ``should_stop()`` while it waits for the reader, and whatever the reader raised."""
+    ``should_stop()`` while it waits for the reader, and whatever the reader raised.
+    """
     box: queue.Queue = queue.Queue(maxsize=depth)
     done = object()
     failure: list[BaseException] = []

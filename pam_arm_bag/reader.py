@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 import heapq
-import json
 import itertools
+import json
 import os
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Iterable, Iterator, NamedTuple
+from typing import NamedTuple
 
 import yaml
 from mcap.reader import make_reader
@@ -95,7 +96,8 @@ def _log_time(message: BagMessage) -> int:
 def _bag_files(path: Path, metadata_yaml: bool = True) -> tuple[list[Path], dict | None]:
     """The MCAP files of a bag (a folder, with or without ``metadata.yaml``, or a ``.mcap``)
     in their order, and the ``rosbag2_bagfile_information`` of its ``metadata.yaml`` (None
-    without one, or when ``metadata_yaml`` is False: the files are then found by name)."""
+    without one, or when ``metadata_yaml`` is False: the files are then found by name).
+    """
     if not path.exists():
         raise BagNotFoundError(f"{path}: no such bag (file or folder)")
     if path.is_file():
@@ -199,7 +201,8 @@ class BagReader:
     @property
     def file_entries(self) -> list[tuple[str, int, int, int]]:
         """(file name, message count, first and last log time [ns]) of each file, as
-        :func:`pam_arm_bag.metadata.bag_metadata` takes them."""
+        :func:`pam_arm_bag.metadata.bag_metadata` takes them.
+        """
         return [f.entry for f in self._files]
 
     @property
@@ -235,12 +238,14 @@ class BagReader:
 
     def damaged_chunks(self) -> list[tuple[Path, Damaged]]:
         """(file, chunk) of every chunk whose bytes do not check out (each is decompressed
-        and its CRC checked: about the cost of reading the bag once)."""
+        and its CRC checked: about the cost of reading the bag once).
+        """
         return [(f.path, d) for f in self._files if f.complete for d in damaged_chunks(f.path)]
 
     def lost_spans(self) -> list[tuple[int, int]]:
         """The [first, last] log times [ns] of the chunks that ``pam-arm bag reindex``
-        passed over as damaged, in time order."""
+        passed over as damaged, in time order.
+        """
         spans = [tuple(span) for name, values in self.records if name == LOST_RECORD
                  for span in json.loads(values.get("spans", "[]"))]
         return sorted(spans)
@@ -270,7 +275,7 @@ class BagReader:
     def close(self) -> None:
         """Nothing to release: each read opens the file it needs (kept for ``with``)."""
 
-    def __enter__(self) -> "BagReader":
+    def __enter__(self) -> BagReader:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -94,7 +94,7 @@ class _Tap:
 
     __slots__ = ("recorder", "topic", "count", "gaps", "_last")
 
-    def __init__(self, recorder: "RecorderNode", topic: str) -> None:
+    def __init__(self, recorder: RecorderNode, topic: str) -> None:
         self.recorder = recorder
         self.topic = topic
         self.count = 0
@@ -117,7 +117,8 @@ class _Tap:
 class RecorderNode(Node):
     """The recorder node; see the module docstring. ``kwargs`` go to :class:`rclpy.node.Node`
     (``context=``, ``parameter_overrides=``, ``namespace=`` …). Call :meth:`close` (the
-    console script does) to finish the bag."""
+    console script does) to finish the bag.
+    """
 
     def __init__(self, node_name: str = RECORDER_NODE, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
@@ -195,7 +196,8 @@ class RecorderNode(Node):
 
     def _poll(self) -> None:
         """Every 0.1 s: new topics, QoS of early subscriptions, new nodes' parameters, and a
-        chunk to disk if it has been open a second."""
+        chunk to disk if it has been open a second.
+        """
         try:
             for topic, types in self.get_topic_names_and_types():
                 if not self._wanted(topic) or not types:
@@ -214,7 +216,8 @@ class RecorderNode(Node):
     def _adapt_eager(self, topic: str, type_name: str) -> None:
         """A subscription made before its publisher existed: once the publisher shows up,
         subscribe again if its type or QoS needs another request (nothing was received, so
-        nothing is lost), otherwise keep it."""
+        nothing is lost), otherwise keep it.
+        """
         infos = self.get_publishers_info_by_topic(topic)
         if not infos:
             return
@@ -311,7 +314,8 @@ class RecorderNode(Node):
 
     def close(self) -> None:
         """Finish the bag (idempotent). Topics subscribed early that never had a publisher
-        are not part of the graph and are left out."""
+        are not part of the graph and are left out.
+        """
         if self._closed:
             return
         self._closed = True
@@ -330,7 +334,8 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``pam-arm-record [--ros-args -p output:=run1 -p topics:="[joint_states, delta_p]"]``;
-    runs until SIGINT or SIGTERM, then closes the bag (:func:`pam_arm_common.ros.process.run`)."""
+    runs until SIGINT or SIGTERM, then closes the bag (:func:`pam_arm_common.ros.process.run`).
+    """
     if answer_help("pam-arm-record", __doc__, args=args):  # its parameters are in __doc__
         return 0
 

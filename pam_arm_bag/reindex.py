@@ -9,16 +9,14 @@ bad chunks held into the bag (:data:`pam_arm_bag.chunks.LOST_RECORD`), where the
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import json
-
 from mcap.records import Channel, Message, Metadata, Schema
 
 from pam_arm_bag.chunks import LOST_RECORD, Damaged, damaged_chunks
-
 from pam_arm_bag.errors import BagExistsError, BagNotFoundError, EmptyBagError
 from pam_arm_bag.mcap_files import (
     complete_records,
@@ -117,7 +115,8 @@ def reindex(path: str | os.PathLike) -> ReindexResult:
 def _rebuild(damaged: Path, target: Path, found, lost: list[Damaged]) -> tuple[int, int]:
     """Write ``target`` from what is complete and valid in ``damaged`` (``found``: what its
     summary or data section declared), the chunks passed over appended to ``lost``. Returns
-    (chunks recovered, bytes of ``damaged`` that were used)."""
+    (chunks recovered, bytes of ``damaged`` that were used).
+    """
     file, writer = start_mcap(target, found.library)
     # A complete file's summary declares every schema and channel, also those first written
     # in a chunk that is now lost.

@@ -30,8 +30,9 @@ import math
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable
+from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -60,7 +61,8 @@ REPLAY_DEPTH = 1000
 @dataclass
 class ReplayStats:
     """What one :meth:`ReplayNode.play` did. ``lateness`` [ns]: publish time minus due time of
-    each message (the replay's own timing error, for the benchmark)."""
+    each message (the replay's own timing error, for the benchmark).
+    """
 
     published: dict[str, int] = field(default_factory=dict)
     lateness: list[int] = field(default_factory=list)
@@ -69,7 +71,8 @@ class ReplayStats:
 
 def replayed_topics(reader: BagReader, topics: Iterable[str] | None) -> set[str] | None:
     """The bag's topics named in ``topics`` (leading ``/`` optional; None = all: None);
-    ValueError for a name the bag does not have."""
+    ValueError for a name the bag does not have.
+    """
     if topics is None:
         return None
     wanted = {t if t.startswith("/") else "/" + t for t in topics}
@@ -187,7 +190,8 @@ class ReplayNode(Node):
 
         ``spin(seconds)`` waits while serving the node's services (e.g. an executor's
         ``spin_once``) when no executor spins the node meanwhile; it is called only for waits
-        longer than a few ms, so that the timing of the messages does not depend on it."""
+        longer than a few ms, so that the timing of the messages does not depend on it.
+        """
         stats = ReplayStats()
         while not should_stop():
             if not self._play_once(stats, should_stop, spin):
@@ -227,7 +231,8 @@ class ReplayNode(Node):
         """Play in a thread once the node spins: first wait (at most ``wait_for_subscribers``
         [s]) until every topic has a subscriber, then ``delay`` [s]. :attr:`finished`
         completes, in the executor's thread, when the playback has ended; :meth:`close` stops
-        it."""
+        it.
+        """
         self._watch = wall_timer(self, 0.05, lambda: self._check_thread(wait_for_subscribers,
                                                                         delay))
 
@@ -308,7 +313,8 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
 
 def main(args: list[str] | None = None) -> int:
     """Run the replay (see the module docstring) on :func:`pam_arm_common.ros.process.run`, until the
-    bag is played or SIGINT / SIGTERM; returns the exit code."""
+    bag is played or SIGINT / SIGTERM; returns the exit code.
+    """
     argv = list(sys.argv[1:] if args is None else args)
     opts = parse_arguments(remove_ros_args(["pam-arm-replay", *argv])[1:])
     try:

@@ -35,9 +35,10 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 from pam_arm_bag.errors import BagError, BagExistsError
 from pam_arm_bag.mcap_files import CHUNK_SIZE, LIBRARY, finish_mcap, start_mcap
@@ -117,7 +118,8 @@ class BagWriter:
                   serialization_format: str = "cdr") -> None:
         """Register a topic (again: nothing changes). The hash defaults to the installed type
         description's, the definition to the installed ``.msg`` files
-        (:func:`message_definition`); the MCAP channel is written with the first message."""
+        (:func:`message_definition`); the MCAP channel is written with the first message.
+        """
         existing = self._topics.get(name)
         if existing is not None:
             if existing.info.type != type:
@@ -139,7 +141,8 @@ class BagWriter:
                      type_description_hash: str | None = None) -> bool:
         """Change a topic's QoS or hash while its channel is not yet in the file (before its
         first message); returns False (and changes nothing) once it is, so that the channel
-        metadata and ``metadata.yaml`` always agree."""
+        metadata and ``metadata.yaml`` always agree.
+        """
         topic = self._topics[name]
         if topic.channel_id:
             return False
@@ -153,7 +156,8 @@ class BagWriter:
 
     def drop_topics(self, names: Iterable[str]) -> None:
         """Leave out topics that have no message yet (e.g. subscribed to before any publisher
-        existed, and none came); topics with messages stay."""
+        existed, and none came); topics with messages stay.
+        """
         for name in names:
             topic = self._topics.get(name)
             if topic is not None and not topic.channel_id:
@@ -224,7 +228,8 @@ class BagWriter:
 
     def poll(self) -> None:
         """Close the open chunk if it has been open ``chunk_seconds`` of wall time: call it
-        from a timer so that a quiet or stalled graph still gets its data to disk."""
+        from a timer so that a quiet or stalled graph still gets its data to disk.
+        """
         if (self._chunk_first is not None
                 and time.monotonic() - self._chunk_opened >= self._chunk_wall):
             self.flush()
@@ -238,7 +243,8 @@ class BagWriter:
     def add_parameters(self, node: str, values: Mapping[str, Any], log_time: int,
                        reason: str = "") -> None:
         """Store a snapshot of all of ``node``'s parameters (values JSON-encodable: bool, int,
-        float, str, lists of those, bytes) taken at ``log_time`` [ns]."""
+        float, str, lists of those, bytes) taken at ``log_time`` [ns].
+        """
         self._add_metadata(PARAMETERS_RECORD, parameters_record(node, values, log_time, reason))
 
     def _add_metadata(self, name: str, values: Mapping[str, str]) -> None:
@@ -271,7 +277,7 @@ class BagWriter:
         finish_mcap(self._file, self._mcap)
         write_metadata_yaml(self.folder, self._metadata(True))
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -12,8 +12,8 @@ import json
 import os
 import re
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 __all__ = ["message_definition", "type_hash", "share_directories"]
 
@@ -31,7 +31,8 @@ _MAX_DEPTH = 50
 def share_directories() -> list[Path]:
     """Where installed interface packages are looked for: ``<prefix>/share`` of every
     ``AMENT_PREFIX_PATH`` entry, then of ``sys.prefix`` (the venv, where the Jazzy wheels put
-    their ``.msg`` files)."""
+    their ``.msg`` files).
+    """
     prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     prefixes.append(sys.prefix)
     out: list[Path] = []
@@ -113,7 +114,8 @@ def _full_text(root: str, fmt: str, suffix: str, shares: Sequence[Path] | None) 
 
 def type_hash(type_name: str, shares: Sequence[Path] | None = None) -> str:
     """The ``RIHS01_…`` type description hash of ``type_name`` from the installed
-    ``share/<pkg>/msg/<Type>.json`` type description, or ``""`` when it is not installed."""
+    ``share/<pkg>/msg/<Type>.json`` type description, or ``""`` when it is not installed.
+    """
     match = _TYPENAME_RE.match(type_name)
     if not match:
         return ""

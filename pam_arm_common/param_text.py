@@ -20,7 +20,8 @@ __all__ = ["Loader", "parse", "load", "value_text"]
 
 class Loader(yaml.SafeLoader):
     """``yaml.SafeLoader`` that also reads YAML 1.2's floats: an exponent without a sign, a
-    mantissa without a dot (``1e308``, ``1.0e308``, ``2E-3``)."""
+    mantissa without a dot (``1e308``, ``1.0e308``, ``2E-3``).
+    """
 
 
 Loader.add_implicit_resolver(
@@ -41,7 +42,8 @@ def load(stream: str | bytes | IO) -> Any:
 
 def value_text(value: Any) -> str:
     """``value`` (a tuple as a list) in YAML flow style, as ``-p name:=value`` and a params
-    file take it: ``3.0``, ``sta``, ``[0.02, 0.05]``."""
+    file take it: ``3.0``, ``sta``, ``[0.02, 0.05]``.
+    """
     if isinstance(value, tuple):
         value = list(value)
     text = yaml.safe_dump(value, default_flow_style=True).strip()

@@ -18,8 +18,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator, NoReturn
+from typing import Any, NoReturn
 
 __all__ = ["Spec", "Config", "parameter", "wait_for_parameter", "realtime_priority_parameter",
            "specs", "spec",
@@ -87,7 +88,8 @@ class Spec:
 
     def validate(self, value: Any) -> Any:
         """``value`` in the field's own type (an int taken for a double, a list for a
-        tuple), checked against every rule; ValueError ``"name = value: rule"`` otherwise."""
+        tuple), checked against every rule; ValueError ``"name = value: rule"`` otherwise.
+        """
         if isinstance(self.default, tuple):
             require(_is_array(value), self.name, value, "must be a list")
             value = tuple(self._scalar(v) for v in value)
@@ -151,7 +153,8 @@ def _node_names(names: tuple) -> bool:
 def wait_for_parameter(what: str) -> Any:
     """The ``wait_for`` parameter of a loop node: nodes (e.g. ``[pam_arm_recorder]``) that
     must be subscribed and matched to ``what`` before the node sends its first message there,
-    so that they see the run from t = 0 (discovery between processes can take seconds)."""
+    so that they see the run from t = 0 (discovery between processes can take seconds).
+    """
     return parameter((), f"nodes (e.g. [pam_arm_recorder]) that must have subscribed to {what} "
                      "before the run starts, so that they see it from t = 0", item=str,
                      rule=_node_names, rule_text="must be node names", read_only=True)
@@ -159,7 +162,8 @@ def wait_for_parameter(what: str) -> Any:
 
 def realtime_priority_parameter(what: str) -> Any:
     """The ``realtime_priority`` parameter of a loop node: the SCHED_FIFO priority of ``what``
-    in realtime mode, as ros2_control's controller manager gives its update loop (50)."""
+    in realtime mode, as ros2_control's controller manager gives its update loop (50).
+    """
     return parameter(50, f"SCHED_FIFO priority of {what} in realtime mode (1-99, as "
                      "ros2_control's controller manager: 50); 0 = normal priority. Where the "
                      "system does not permit it the node says so and runs at normal priority",
@@ -184,7 +188,8 @@ def spec(config_cls: type, name: str) -> Spec:
 
 class Config:
     """Base of the frozen config dataclasses: on construction every field is validated by its
-    schema entry (and takes the entry's type), then the cross-field rules of :meth:`check`."""
+    schema entry (and takes the entry's type), then the cross-field rules of :meth:`check`.
+    """
 
     def __post_init__(self) -> None:
         for s in specs(type(self)):
@@ -218,7 +223,8 @@ def to_parameters(config: Any) -> dict[str, Any]:
 def refuse(where: str, message: str, error: type[Exception] = ValueError) -> NoReturn:
     """Raise ``error("where: message")``: what is wrong, after where it is (a key, a
     parameter), for what is not one value against its rule (an unknown key, a rule between
-    keys, another check's message given a place)."""
+    keys, another check's message given a place).
+    """
     raise error(f"{where}: {message}")
 
 

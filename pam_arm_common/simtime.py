@@ -1,6 +1,7 @@
 """Sim time as integer nanoseconds, the one conversion every node and the offline simulator
 share, so that they evaluate the reference at the very same floats. No ROS here: a stamp is
-anything with ``sec`` and ``nanosec`` (builtin_interfaces/Time)."""
+anything with ``sec`` and ``nanosec`` (builtin_interfaces/Time).
+"""
 
 from __future__ import annotations
 

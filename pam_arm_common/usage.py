@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
-from typing import Iterable
+from collections.abc import Iterable
 
 from pam_arm_common.schema import Spec, specs
 
@@ -24,7 +24,8 @@ HELP = ("-h", "--help")
 
 def help_requested(args: Iterable[str] | None = None) -> bool:
     """Whether ``-h`` or ``--help`` is among the arguments before ``--ros-args`` (those
-    after it are ROS's: a remapped name could be anything)."""
+    after it are ROS's: a remapped name could be anything).
+    """
     args = list(sys.argv[1:] if args is None else args)
     if "--ros-args" in args:
         args = args[:args.index("--ros-args")]
@@ -46,7 +47,8 @@ def _parameter_lines(spec: Spec) -> list[str]:
 
 def usage(program: str, description: str, config_cls: type | None = None) -> str:
     """The help text of ``program``: how to call it, ``description``, and each parameter of
-    ``config_cls`` (none for a node whose description lists them)."""
+    ``config_cls`` (none for a node whose description lists them).
+    """
     lines = [f"usage: {program} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] "
              "[-r FROM:=TO ...]]", "", description.strip()]
     if config_cls is not None:
@@ -59,7 +61,8 @@ def usage(program: str, description: str, config_cls: type | None = None) -> str
 def answer_help(program: str, description: str, config_cls: type | None = None,
                 args: Iterable[str] | None = None) -> bool:
     """Print :func:`usage` and return True when ``args`` (default ``sys.argv[1:]``) ask for
-    help: the caller then returns 0 without starting anything."""
+    help: the caller then returns 0 without starting anything.
+    """
     if not help_requested(args):
         return False
     print(usage(program, description, config_cls))
@@ -68,7 +71,8 @@ def answer_help(program: str, description: str, config_cls: type | None = None,
 
 class Parser(argparse.ArgumentParser):
     """argparse's parser, but a mistake is one ``error:`` line, exit code 2, and no usage
-    block (``--help`` shows it)."""
+    block (``--help`` shows it).
+    """
 
     def error(self, message: str):
         self.exit(2, f"error: {message} (see {self.prog} --help)\n")

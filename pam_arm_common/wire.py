@@ -13,7 +13,8 @@ the wire changes.
 from __future__ import annotations
 
 import struct
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from rclpy.serialization import deserialize_message, serialize_message
 
@@ -50,7 +51,8 @@ _PRIMITIVES = {"boolean": 1, "octet": 1, "uint8": 1, "int8": 1, "int16": 2, "uin
 
 def padding(message: Any) -> list[int]:
     """The offsets of the alignment padding in ``message``'s CDR bytes (plain CDR, little
-    endian, alignment counted from the end of the 4-byte encapsulation header)."""
+    endian, alignment counted from the end of the 4-byte encapsulation header).
+    """
     found: list[int] = []
     pos = 4
 
@@ -84,7 +86,8 @@ def padding(message: Any) -> list[int]:
 def canonical_bytes(message: Any) -> bytes:
     """:func:`wire_bytes` with the padding set to 0: the serializer leaves padding as whatever
     its buffer held, so the same message would go out, and be recorded, with different bytes
-    from one process to the next. What a :class:`Template` writes."""
+    from one process to the next. What a :class:`Template` writes.
+    """
     data = bytearray(wire_bytes(message))
     for i in padding(message):
         if i < len(data):
@@ -225,7 +228,8 @@ def clock() -> Template:
 
 def reference(joint: str) -> Template:
     """trajectory_msgs/JointTrajectory of one joint and one point: slots sec, nanosec, and the
-    point's position, velocity, acceleration."""
+    point's position, velocity, acceleration.
+    """
     from builtin_interfaces.msg import Duration
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 

@@ -1,6 +1,7 @@
 """Sufficient conditions of the super-twisting laws' gains: eq. 30 of the paper (Levant's,
 as printed) for the STA, and what Shtessel, Taleb & Plestan (2012) ask of the ASTA's
-parameters. No ROS here."""
+parameters. No ROS here.
+"""
 
 from __future__ import annotations
 
@@ -127,7 +128,8 @@ def asta_conditions(law: AstaGains, lipschitz: float | None = None, dt: float = 
                     warn: bool = True) -> AstaConditions:
     """Check the ASTA ``law`` (an ``AdaptiveSuperTwisting``) as :class:`AstaConditions` says;
     ``lipschitz`` is the differentiator's L when q̇ comes from it (None: the measured q̇).
-    Issues a :class:`UserWarning` when a condition fails."""
+    Issues a :class:`UserWarning` when a condition fails.
+    """
     floor = 1.5 * lipschitz * dt if lipschitz else 0.0
     alpha_eq30 = math.inf
     for i in range(1, 1_000_001):  # α on a grid of 0.001 up to 1000

@@ -34,9 +34,10 @@ def make_differentiator(config: ControllerConfig) -> Differentiator | None:
     return None
 
 
-def make_controller(config: ControllerConfig, model) -> "SlidingModeController":
+def make_controller(config: ControllerConfig, model) -> SlidingModeController:
     """The controller ``config`` describes, cancelling the f0 of ``model`` (a Model, or a
-    BatchModel for a batch): what the node and the offline loops build."""
+    BatchModel for a batch): what the node and the offline loops build.
+    """
     return SlidingModeController(model, make_law(config), config.surface_slope,
                                  config.delta_p_limit, make_differentiator(config))
 
@@ -120,7 +121,8 @@ class SlidingModeController:
     def use_differentiator(self, differentiator: Differentiator | None) -> None:
         """Take q̇ from ``differentiator`` from the next step (None: the measured q̇ again).
         A differentiator put in mid-run starts from the last measured q̇, so that ė does not
-        jump at the change."""
+        jump at the change.
+        """
         if differentiator is not None and differentiator is not self.differentiator:
             differentiator.reset(self._qdot)
         self.differentiator = differentiator
@@ -128,7 +130,8 @@ class SlidingModeController:
     def configure(self, config: ControllerConfig, names: set) -> bool:
         """Take the parameters ``names`` just changed to ``config`` (the node's parameter
         change, or an offline loop's), from the next step; True when the law was switched
-        (bumplessly, :meth:`switch`), else the law in force is retuned with no bump."""
+        (bumplessly, :meth:`switch`), else the law in force is retuned with no bump.
+        """
         if "model" in names:
             self.model = preset(config.model)
         self.surface_slope = config.surface_slope
@@ -167,7 +170,8 @@ class SlidingModeController:
 
     def snapshot(self) -> tuple:
         """The controller's state (the law's integral and the differentiator's included), for
-        :meth:`restore`."""
+        :meth:`restore`.
+        """
         d = self.differentiator
         return (self.law, dict(vars(self.law)), d, None if d is None else dict(vars(d)),
                 self.u_sw_mean, self._s, self._qdot)
@@ -184,7 +188,8 @@ class SlidingModeController:
 
 def gain_conditions(controller: SlidingModeController, config: ControllerConfig):
     """The gain conditions of the law in force: eq. 30 for the STA, Shtessel et al.'s for
-    the ASTA (with the differentiator's L when it gives q̇), None for the CSMC."""
+    the ASTA (with the differentiator's L when it gives q̇), None for the CSMC.
+    """
     law = controller.law
     if isinstance(law, SuperTwisting):
         return sta_conditions(law, warn=False)

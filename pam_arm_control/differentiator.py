@@ -57,7 +57,8 @@ class Differentiator:
 
     def reset(self, derivative=0.0) -> None:
         """Start again: the next sample sets z0, and z1 starts at ``derivative`` (the q̇ known
-        then: 0 from rest, the measured q̇ at a handover from ``velocity_source: measured``)."""
+        then: 0 from rest, the measured q̇ at a handover from ``velocity_source: measured``).
+        """
         self.z0 = None
         self.z1 = derivative
         self._error = 0.0  # z0 − f at the last sample

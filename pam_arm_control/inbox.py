@@ -27,8 +27,9 @@ is no waiting state's.)
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from itertools import islice
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 from pam_arm_common.simtime import seconds
 from pam_arm_control.inputs import Refused
@@ -71,7 +72,8 @@ class Inbox:
     def ahead_ns(self) -> int:
         """How far a state may run ahead of the last clock reading: two steps once the step
         is known (/clock may come a step after its state), 1 ms at the least, at most
-        :data:`AHEAD_NS`."""
+        :data:`AHEAD_NS`.
+        """
         return min(AHEAD_NS, max(2 * self.step_ns, 1_000_000)) if self.step_ns else AHEAD_NS
 
     def take_state(self, t_ns: int, q: float, qdot: float, lockstep: bool,
@@ -79,7 +81,8 @@ class Inbox:
         """Take the state (t [ns], q, q̇) of a finite q and q̇. ``clock()`` reads the node's
         clock [ns], asked only when the stamp runs ahead of the last reading (not on every
         state of the 1 kHz path); ``new_run(t_ns)`` says whether a state not newer than the
-        newest starts a new run."""
+        newest starts a new run.
+        """
         if t_ns > self.clock_ns + self.ahead_ns():
             self.clock_ns = clock()
             if t_ns > self.clock_ns + self.ahead_ns():
@@ -130,7 +133,8 @@ class Inbox:
     def next_answer(self, lockstep: bool) -> Answer | Refused | None:
         """The oldest waiting state with its reference, taken out of the inbox (or, lockstep,
         refused: no reference will come for it); None while it waits for one (lockstep: the
-        reference stamped for it; realtime: any not newer)."""
+        reference stamped for it; realtime: any not newer).
+        """
         if not self.pending:
             return None
         refs = self.references
@@ -154,7 +158,8 @@ class Inbox:
 
     def answered(self, a: Answer) -> float:
         """Mark ``a`` answered (the references before its own are dropped); returns dt [s]
-        since the state answered before it, 0 for the first of a run."""
+        since the state answered before it, 0 for the first of a run.
+        """
         dt = 0.0
         if self.last_ns is not None:
             self.step_ns = a.t_ns - self.last_ns

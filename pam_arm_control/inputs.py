@@ -18,7 +18,8 @@ __all__ = ["Refused", "state_values", "reference_values"]
 
 class Refused(NamedTuple):
     """Why a message cannot be used: ``kind`` of fault (said at most once a second each) and
-    ``what``, in words."""
+    ``what``, in words.
+    """
 
     kind: str
     what: str
@@ -40,7 +41,8 @@ def state_values(msg) -> tuple[int, float, float] | Refused:
 
 def reference_values(msg) -> tuple[int, tuple[float, float, float]] | Refused:
     """(t [ns], (q_d, q̇_d, q̈_d)) of joint ``elbow`` from a JointTrajectory's first point;
-    velocities and accelerations left out by a hand-made reference are taken as 0."""
+    velocities and accelerations left out by a hand-made reference are taken as 0.
+    """
     try:
         j = list(msg.joint_names).index(JOINT)
     except ValueError:

@@ -103,7 +103,8 @@ class ControllerConfig(Config):
 
 def checked(name: str, value) -> float:
     """A law's gain checked by its schema entry, so that a law built offline obeys the same
-    rule as the node's parameter."""
+    rule as the node's parameter.
+    """
     return spec(ControllerConfig, name).validate(value)
 
 
@@ -133,9 +134,10 @@ class Csmc:
 
     def reset(self, u_sw=0.0, s=0.0) -> None:
         """Nothing to reset: the relay has no state, so its first output is whatever it would
-        have been had it run all along."""
+        have been had it run all along.
+        """
 
-    def tune(self, config: "ControllerConfig") -> None:
+    def tune(self, config: ControllerConfig) -> None:
         """Take the gain and the boundary layer from ``config``."""
         self.gain = config.csmc_gain
         self.boundary_layer = config.csmc_boundary_layer
@@ -189,11 +191,12 @@ class SuperTwisting:
 
     def reset(self, u_sw=0.0, s=0.0) -> None:
         """Clear the state; with (u_sw, s) from the law in force until now, start the integral
-        where this law's output equals that u_sw (bumpless handover)."""
+        where this law's output equals that u_sw (bumpless handover).
+        """
         self._sign = 0.0
         self.integral = u_sw + self.gain * abs(s) ** self.exponent * sign(s)
 
-    def tune(self, config: "ControllerConfig") -> None:
+    def tune(self, config: ControllerConfig) -> None:
         """Take the gains from ``config``; the integral z is kept, so a retune does not bump."""
         self.gain = config.sta_gain
         self.integral_gain = config.sta_integral_gain
@@ -275,7 +278,8 @@ class AdaptiveSuperTwisting:
 
     def condition(self, realizable, saturated) -> None:
         """While saturated: z conditioned as :meth:`SuperTwisting.condition` does, α held from
-        growing (see the class docstring)."""
+        growing (see the class docstring).
+        """
         SuperTwisting.condition(self, realizable, saturated)
         if not isinstance(saturated, np.ndarray):
             if saturated and self._alpha_dot > 0.0:
@@ -292,9 +296,10 @@ class AdaptiveSuperTwisting:
         self._derive()
         self.integral = u_sw + self.gain * abs(s) ** 0.5 * sign(s)
 
-    def tune(self, config: "ControllerConfig") -> None:
+    def tune(self, config: ControllerConfig) -> None:
         """Take the parameters from ``config``; α and z are kept (no bump), α(0) applies at
-        the next reset."""
+        the next reset.
+        """
         self.initial_gain = config.asta_initial_gain
         self.omega, self.gamma, self.mu = config.asta_omega, config.asta_gamma, config.asta_mu
         self.min_gain, self.eta = config.asta_min_gain, config.asta_eta

@@ -52,13 +52,13 @@ class ManagedNode(LifecycleNode):
     # -- what a subclass fills in -----------------------------------------------------
 
     def configure(self) -> None:
-        """unconfigured → inactive: build what the work needs from the parameters."""
+        """Unconfigured → inactive: build what the work needs from the parameters."""
 
     def activate(self) -> None:
-        """inactive → active: start working (:attr:`active` is already true)."""
+        """Inactive → active: start working (:attr:`active` is already true)."""
 
     def deactivate(self) -> None:
-        """active → inactive: stop working (:attr:`active` is already false)."""
+        """Active → inactive: stop working (:attr:`active` is already false)."""
 
     def cleanup(self) -> None:
         """→ unconfigured or finalized: drop what ``configure`` built."""
@@ -68,7 +68,8 @@ class ManagedNode(LifecycleNode):
     @property
     def lifecycle_state(self) -> str:
         """The current state's label: ``unconfigured``, ``inactive``, ``active``,
-        ``finalized`` (or a transition state while a hook runs)."""
+        ``finalized`` (or a transition state while a hook runs).
+        """
         return lifecycle_state(self)
 
     def transitions(self) -> dict[str, int]:
@@ -77,7 +78,8 @@ class ManagedNode(LifecycleNode):
 
     def start(self, autostart: bool) -> None:
         """The first state: active (configured and activated) with ``autostart``, else
-        unconfigured, waiting for a ``configure``."""
+        unconfigured, waiting for a ``configure``.
+        """
         if autostart:
             if self.trigger_configure() == SUCCESS:
                 self.trigger_activate()

@@ -202,7 +202,8 @@ class ControllerNode(ManagedNode):
 
     def _refuse(self, kind: str, what: str) -> None:
         """Count a refused input and say why, at most once a second for each ``kind`` of
-        fault, so that a flood of one kind hides no other."""
+        fault, so that a flood of one kind hides no other.
+        """
         self.rejected += 1
         self.last_refusal = what
         now = time.monotonic()
@@ -247,7 +248,8 @@ class ControllerNode(ManagedNode):
 
     def _starts_new_run(self, t_ns: int) -> bool:
         """Whether a state not newer than the newest starts a new run: the plant's clock went
-        back (on wall time, which never goes back: a state at t = 0)."""
+        back (on wall time, which never goes back: a state at t = 0).
+        """
         self._sim_clock.now()  # the plant's clock, if it went back, says so now
         on_wall_time = not self.get_parameter("use_sim_time").value
         return self._clock_went_back or (on_wall_time and t_ns == 0)

@@ -1,5 +1,6 @@
 """The static nonlinearities the laws and the differentiator share: sign and saturation, each
-for a float or, unchanged, a numpy array (one entry per run of a batch). No ROS here."""
+for a float or, unchanged, a numpy array (one entry per run of a batch). No ROS here.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ def sign(x):
 
 
 def saturation(x, limit: float):
-    """x clipped to [−limit, limit], for a float or an array."""
+    """X clipped to [−limit, limit], for a float or an array."""
     if isinstance(x, np.ndarray):
         return np.clip(x, -limit, limit)
     return min(max(x, -limit), limit)

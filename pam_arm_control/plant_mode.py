@@ -10,7 +10,7 @@ while no plant has said otherwise: anyone may publish states.
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
@@ -28,7 +28,8 @@ _PLANT_WAIT = 1.0  # [s] wall time the first lockstep answer waits for the plant
 
 class PlantMode:
     """The mode of the plant whose states ``node`` takes on ``topic``: ``mode`` is None until
-    an answer has come; ``on_change(mode, sender, why)`` is called when it changes."""
+    an answer has come; ``on_change(mode, sender, why)`` is called when it changes.
+    """
 
     def __init__(self, node: Node, topic: str, on_change: Callable[[str, str, str], None]):
         self.mode: str | None = None
@@ -74,7 +75,8 @@ class PlantMode:
     def _reaches(self, wait_for: tuple, publishers: tuple) -> bool:
         """Each node of ``wait_for`` is matched on one of ``publishers`` at least (a recorder
         of a few topics may take only one of them), and each publisher reaches every
-        subscriber its topic shows, if it shows any."""
+        subscriber its topic shows, if it shows any.
+        """
         node = self._node
         for name in wait_for:
             key = node_key(node, name)
@@ -85,7 +87,8 @@ class PlantMode:
 
     def ask(self) -> None:
         """Ask every sender of the states not asked yet (a killed one lingers in discovery for
-        a while and never answers: the others are asked all the same)."""
+        a while and never answers: the others are asked all the same).
+        """
         node = self._node
         while self._spent:
             destroy_parameter_client(node, self._spent.pop())

@@ -71,7 +71,8 @@ class _Forward:
     """A raw subscription's callback: keep the latest bytes, and pass one message per
     period on to Foxglove. The time check comes first and is all a dropped message costs.
     Counted: ``decimated`` (left out by the rate limit), ``sent`` (handed to the server for
-    its subscribed clients), ``unheard`` (through the rate limit, but no client subscribed)."""
+    its subscribed clients), ``unheard`` (through the rate limit, but no client subscribed).
+    """
 
     __slots__ = ("channel", "period_ns", "next_ns", "latest", "stamp", "on_clock", "sent",
                  "decimated", "unheard")
@@ -103,9 +104,10 @@ class _Forward:
 
 class _Listener(ServerListener):
     """The server's callbacks (its threads): parameters from the mirror's cache, and who
-    subscribes to what, for the diagnostics."""
+    subscribes to what, for the diagnostics.
+    """
 
-    def __init__(self, bridge: "BridgeNode") -> None:
+    def __init__(self, bridge: BridgeNode) -> None:
         self.bridge = bridge
         self.subscriptions: set[tuple[int, int]] = set()  # (client id, channel id)
         self.lock = threading.Lock()
@@ -146,7 +148,8 @@ def _to_foxglove(name: str, value: Any, is_double: bool) -> foxglove.Parameter:
 
 class BridgeNode(Node):
     """The bridge (see the module docstring). ``kwargs`` go to :class:`rclpy.node.Node`;
-    :attr:`port` is the port the server listens on; call :meth:`close` to stop it."""
+    :attr:`port` is the port the server listens on; call :meth:`close` to stop it.
+    """
 
     def __init__(self, node_name: str = BRIDGE_NODE, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)

@@ -46,7 +46,8 @@ def arm_markers(state: bytes | None, reference: bytes | None,
     """The arm drawn from the newest ``joint_states``, ``reference`` and ``delta_p`` as
     serialized (CDR; None = none yet), stamped with the state's stamp: q from the state, the
     ghost at q_d when a reference names the joint, ΔP = 0 before a command. None without a
-    state naming the joint."""
+    state naming the joint.
+    """
     if state is None:
         return None
     js = deserialize_message(state, JointState)

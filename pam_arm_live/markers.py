@@ -38,7 +38,8 @@ _MUSCLE_WIDTH = (0.025, 0.07)  # at 0 kPa and at 2 P0
 class Part:
     """One marker: ``kind`` ``cylinder`` (centre ``position``, axis along the quaternion
     ``orientation`` (x, y, z, w) applied to +z, ``scale`` = diameters and length) or ``lines``
-    (``points``, pairs of ends, ``scale[0]`` = width). ``colour`` is RGBA in 0..1."""
+    (``points``, pairs of ends, ``scale[0]`` = width). ``colour`` is RGBA in 0..1.
+    """
 
     id: int
     name: str
@@ -60,7 +61,7 @@ class Geometry:
     p0_tricep: float = TABLE_2.P0t
 
     @classmethod
-    def of(cls, arm: ArmParameters) -> "Geometry":
+    def of(cls, arm: ArmParameters) -> Geometry:
         return cls(arm.r, arm.l, arm.P0b, arm.P0t)
 
 
@@ -108,7 +109,8 @@ def _muscle(id_: int, name: str, side: float, contraction: float, pressure: floa
 def arm_parts(q: float, q_d: float | None, delta_p: float,
               geometry: Geometry = Geometry()) -> list[Part]:
     """The drawing at angle q with the reference q_d (None: no ghost) and the input ΔP:
-    pulley, link, the two muscles with their cables, and the ghost link at q_d."""
+    pulley, link, the two muscles with their cables, and the ghost link at q_d.
+    """
     g = geometry
     p_b, p_t = muscle_pressures(delta_p, g)
     bicep, bicep_cable = _muscle(2, "bicep", +1.0, (math.pi / 2 - q) * g.r, p_b,

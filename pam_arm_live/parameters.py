@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from rcl_interfaces.msg import ParameterEvent, ParameterType
 from rclpy.node import Node
@@ -43,7 +44,8 @@ RETRY_NS = 1_000_000_000
 
 def split_name(name: str) -> tuple[str, str]:
     """``/ns/node.sta.gain`` → (``/ns/node``, ``sta.gain``): node names hold no dot, so the
-    first dot after the last slash ends the node's name."""
+    first dot after the last slash ends the node's name.
+    """
     slash = name.rfind("/")
     dot = name.find(".", slash + 1)
     if slash < 0 or dot < 0:
@@ -78,7 +80,8 @@ class ParameterMirror:
     # -- the graph ------------------------------------------------------------------------
     def poll(self) -> None:
         """Ask each new node for its parameters once its services are there, and again each
-        :data:`RETRY_NS` until they have come."""
+        :data:`RETRY_NS` until they have come.
+        """
         present = {_fqn(ns, n) for n, ns in self._node.get_node_names_and_namespaces()}
         for fqn in present - set(self._clients):
             self._clients[fqn] = AsyncParameterClient(self._node, fqn)
@@ -113,7 +116,8 @@ class ParameterMirror:
 
     def _on_get(self, fqn: str, names: list[str], future, then=None) -> None:
         """The answer to a get of ``names``: all of the node's (then it is known), or, with
-        ``then``, those a set changed."""
+        ``then``, those a set changed.
+        """
         client, answer = self._clients.get(fqn), future.result()
         if client is None or answer is None:
             return _call(then)
@@ -127,7 +131,7 @@ class ParameterMirror:
                 client.get_parameters([n], callback=lambda f, n=n: self._on_one(fqn, n, f, each))
         _call(then)
 
-    def _on_one(self, fqn: str, name: str, future, each: "_Countdown") -> None:
+    def _on_one(self, fqn: str, name: str, future, each: _Countdown) -> None:
         answer = future.result()
         if answer is None or fqn not in self._clients:
             return  # never known: the node is asked again
@@ -170,7 +174,8 @@ class ParameterMirror:
     def set(self, values: list[tuple[str, Any]]) -> threading.Event:
         """Send each node its new values. The event returned is set once every node has
         answered (or cannot be asked) and the cache holds the values then in force; a refusal
-        also comes through ``status`` (see the module docstring)."""
+        also comes through ``status`` (see the module docstring).
+        """
         by_node: dict[str, list[Parameter]] = {}
         for name, value in values:
             try:
@@ -220,7 +225,8 @@ class ParameterMirror:
 
 class _Countdown:
     """An event set (and ``then`` called) once :meth:`one` has been called ``n`` times (at
-    once when ``n`` is 0)."""
+    once when ``n`` is 0).
+    """
 
     def __init__(self, n: int, then: Callable[[], None] | None = None) -> None:
         self.event, self._lock = threading.Event(), threading.Lock()

@@ -62,7 +62,8 @@ class Playhead:
 
     def wait(self, time: int, wall: int) -> int | None:
         """Wall time [ns] from ``wall`` until bag time ``time`` is reached (≤ 0: it has);
-        None while paused short of it (it is never reached)."""
+        None while paused short of it (it is never reached).
+        """
         ahead = time - self.at(wall)
         if ahead <= 0:
             return ahead

@@ -30,7 +30,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Iterator
+from collections.abc import Iterator
 
 import foxglove
 from foxglove.websocket import (
@@ -63,7 +63,7 @@ DRAWN_FROM = {"/" + JOINT_STATES: 0, "/" + REFERENCE: 1, "/" + DELTA_P: 2}
 
 
 class _Listener(ServerListener):
-    def __init__(self, player: "BagServer") -> None:
+    def __init__(self, player: BagServer) -> None:
         self.player = player
 
     def on_playback_control_request(self, request):
@@ -139,7 +139,8 @@ class BagServer:
     # -- the playback bar (the server's thread) ----------------------------------------------
     def control(self, request) -> PlaybackState:
         """Apply a playbackControlRequest: speed, then seek, then play or pause; the answer is
-        the state then in force. A speed that is not > 0 is refused with a status message."""
+        the state then in force. A speed that is not > 0 is refused with a status message.
+        """
         with self._cond:
             wall = time.monotonic_ns()
             error = None
@@ -244,7 +245,8 @@ class BagServer:
         """Wait until the playhead reaches bag time ``due``, sending the time as it goes;
         False when a seek or :meth:`close` comes first. The time goes out once every
         :data:`TIME_PERIOD_NS` of wall time while playing, however many messages come between
-        and whether the player waits for them or is behind."""
+        and whether the player waits for them or is behind.
+        """
         while True:
             with self._cond:
                 if self._stop or self._seek_to is not None:
@@ -314,7 +316,8 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     """Serve the bag until SIGINT or SIGTERM; 2 for a bag that cannot be read at the start or
-    a port that cannot be bound, 1 for a bag that fails while playing, each with one line."""
+    a port that cannot be bound, 1 for a bag that fails while playing, each with one line.
+    """
     opts = parse_arguments(list(sys.argv[1:] if argv is None else argv))
     try:
         reader = BagReader(opts.bag)

@@ -17,7 +17,8 @@ _ESTABLISHED = "01"  # the ``st`` column of include/net/tcp_states.h
 
 def established_connections(port: int, tables=TCP_TABLES) -> int | None:
     """TCP connections established to local ``port`` on this host's network namespace (the
-    clients of a server listening there); None where the tables cannot be read (not Linux)."""
+    clients of a server listening there); None where the tables cannot be read (not Linux).
+    """
     count, found = 0, False
     for table in tables:
         try:

@@ -48,7 +48,8 @@ class Sines:
 class Steps:
     """Piecewise-constant q_d: ``positions[i]`` from ``times[i]`` on (the first level also
     before ``times[0]``); q̇_d = q̈_d = 0 between the jumps. The paper's test: 50° from 0 s,
-    150° from 20 s."""
+    150° from 20 s.
+    """
 
     times: tuple = (0.0, 20.0)
     positions: tuple = (0.872665, 2.617994)
@@ -106,7 +107,8 @@ class ReferenceConfig(Config):
 
 def _entry(name: str, value):
     """``value`` checked by the schema entry of parameter ``name``: a trajectory built offline
-    obeys the same rules as the node's parameters."""
+    obeys the same rules as the node's parameters.
+    """
     return spec(ReferenceConfig, name).validate(value)
 
 

@@ -68,7 +68,8 @@ class LoopStatistics:
 
     def report(self, now: float, status: LoopStatus, waiting_for) -> Report:
         """The loop's health since the last report, at wall time ``now`` [s]; ``waiting_for()``
-        lists what the loop still waits for, asked only before the run starts."""
+        lists what the loop still waits for, asked only before the run starts.
+        """
         then, k0, late0, skipped0, saturated0 = self._reported
         self._reported = (now, status.k, status.late, status.skipped, self.saturated_steps)
         steps = status.k - k0
@@ -106,7 +107,8 @@ class LoopStatistics:
     def progress(self, now: float, status: LoopStatus, dt: float, dt_ns: int,
                  duration: float) -> str:
         """The progress line since the last one, at wall time ``now`` [s], of a run of step
-        ``dt`` [s] (``dt_ns`` [ns]) and ``duration`` [s] (0: running on)."""
+        ``dt`` [s] (``dt_ns`` [ns]) and ``duration`` [s] (0: running on).
+        """
         rate = (status.k - self._progressed[1]) / (now - self._progressed[0])
         self._progressed = (now, status.k)
         total = f" of {duration:g}" if duration else ""

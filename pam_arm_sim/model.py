@@ -20,9 +20,9 @@ Column choice (eq. 7): for q̇ > 0 the bicep is deflated and the tricep inflated
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from math import cos
-from typing import Callable
 
 import numpy as np
 
@@ -43,7 +43,8 @@ __all__ = [
 @dataclass(frozen=True)
 class MuscleParameters:
     """Table 1: spring K(x) = k1 x² + k2 x + k3 and damper B(ẋ) = b1 ẋ² + b2 ẋ + b3 (eq. 5-6)
-    of one muscle in one state (inflated or deflated), Repperger et al. 1998."""
+    of one muscle in one state (inflated or deflated), Repperger et al. 1998.
+    """
 
     k1: float
     k2: float
@@ -112,8 +113,9 @@ def _eq1_torque(inertia, qddot, d7, cos_q):
 
 
 def _eq15(q, qdot, cos_q, d):
-    """f = δ1 q³ + δ2 q² + δ3 q + δ4 q̇³ + δ5 q̇² + δ6 q̇ + δ7 cos q + δ8 (eq. 15), for one
-    column d = (δ1..δ8); floats or broadcasting arrays alike."""
+    """F = δ1 q³ + δ2 q² + δ3 q + δ4 q̇³ + δ5 q̇² + δ6 q̇ + δ7 cos q + δ8 (eq. 15), for one
+    column d = (δ1..δ8); floats or broadcasting arrays alike.
+    """
     d1, d2, d3, d4, d5, d6, d7, d8 = d
     return ((d1 * q + d2) * q + d3) * q + ((d4 * qdot + d5) * qdot + d6) * qdot + d7 * cos_q + d8
 
@@ -166,9 +168,10 @@ class Model:
         d7 = (self.positive if qdot > 0.0 else self.negative)[6]
         return _eq1_torque(self.inertia, self.acceleration(q, qdot, delta_p), d7, cos(q))
 
-    def perturbed(self, uncertainty: float) -> "Model":
+    def perturbed(self, uncertainty: float) -> Model:
         """The true plant of eq. 15: every δ_i becomes δ_i + Δδ_i with Δδ_i = uncertainty·δ_i;
-        b is known exactly."""
+        b is known exactly.
+        """
         if not math.isfinite(uncertainty):
             raise ValueError(f"uncertainty = {uncertainty!r}: must be finite")
         scale = 1.0 + uncertainty

@@ -51,9 +51,9 @@ from pam_arm_common.ros.process import run
 from pam_arm_common.ros.qos import LOOP_QOS
 from pam_arm_common.ros.realtime import process_threads, realtime_priority
 from pam_arm_common.ros.sender import SenderSubscription
+from pam_arm_common.usage import answer_help
 from pam_arm_sim.loop_statistics import LoopStatistics, LoopStatus
 from pam_arm_sim.pacer import Pacer
-from pam_arm_common.usage import answer_help
 from pam_arm_sim.plant import PLAUSIBLE_DELTA_P, Plant, PlantConfig, StateOutOfRange
 from pam_arm_sim.sender_gate import Decision, SenderGate, Verdict, graph_senders
 
@@ -206,7 +206,8 @@ class PlantNode(Node):
     def _take_commands(self, wakeup: bool = False) -> None:
         """Lockstep: every ΔP waiting, decided by its sender (:class:`SenderGate`): the
         controller's make a step, any other node's are refused and counted, those whose sender
-        the graph does not show yet wait. ``wakeup``: the executor's subscription woke us."""
+        the graph does not show yet wait. ``wakeup``: the executor's subscription woke us.
+        """
         arrivals = iter(self._senders.take, None)
         for decision in self.gate.decide(time.monotonic(), arrivals, self._delta_p_senders,
                                          wakeup):
@@ -263,7 +264,8 @@ class PlantNode(Node):
 
     def _step(self, delta_p: float) -> bool:
         """One step of the plant; False when the state left the physical range, which ends the
-        run with an error (a model integrated past it would only produce overflow)."""
+        run with an error (a model integrated past it would only produce overflow).
+        """
         try:
             self.plant.step(delta_p)
             self.stats.saturated_steps += self.plant.saturated
@@ -330,14 +332,16 @@ class PlantNode(Node):
 
     def _delta_p_senders(self) -> dict[bytes, tuple[str, bool]]:
         """The ``delta_p`` publishers the graph shows: gid → (node, whether it takes the
-        states), as :func:`pam_arm_sim.sender_gate.graph_senders` tells them apart."""
+        states), as :func:`pam_arm_sim.sender_gate.graph_senders` tells them apart.
+        """
         return graph_senders(self.get_subscriptions_info_by_topic(self._state_pub.topic_name),
                              self._state_pub.get_subscription_count(),
                              self.get_publishers_info_by_topic(self._command_sub.topic_name))
 
     def _not_controllers(self) -> list[str]:
         """Lockstep: nodes publishing ``delta_p`` but taking no states, named even before they
-        send; their ΔP are refused one by one by :meth:`_take_commands`."""
+        send; their ΔP are refused one by one by :meth:`_take_commands`.
+        """
         senders = self._delta_p_senders()
         return sorted({node for node, controller in senders.values() if not controller})
 

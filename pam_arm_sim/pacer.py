@@ -46,7 +46,8 @@ class Pacer:
     def due(self, k: int, now_ns: int) -> tuple[int, int]:
         """(steps to make now, steps skipped now) for a plant at step ``k``: every step due
         by ``now_ns``, or, more than :attr:`catch_up` behind, one step after skipping the
-        others."""
+        others.
+        """
         behind = (now_ns - self.t0_ns) // self.dt_ns - k
         if behind <= self.catch_up:
             return behind, 0

@@ -158,7 +158,7 @@ class Plant:
         self.q_m, self.qdot_m = self.sensors.measure(self.q, self.qdot)
 
     @classmethod
-    def from_config(cls, config: PlantConfig) -> "Plant":
+    def from_config(cls, config: PlantConfig) -> Plant:
         return cls(config.true_model(), config.initial_position, config.initial_velocity,
                    config.dt, config.delta_p_limit, config.delay_steps,
                    time_constant=config.pressure_time_constant,
@@ -218,7 +218,8 @@ class Plant:
     def set_sensors(self, resolution: float, position_noise: float,
                     velocity_noise: float) -> None:
         """Change the encoder step and the noise stds from the next measured state on (the
-        generator goes on with its stream)."""
+        generator goes on with its stream).
+        """
         values = (finite("position_resolution", resolution, low=0.0),
                   finite("position_noise", position_noise, low=0.0),
                   finite("velocity_noise", velocity_noise, low=0.0))  # all or none
@@ -229,7 +230,8 @@ class Plant:
     @property
     def acting(self):
         """ΔP_a [kPa] the muscles make now: the lagged pressure, or without a lag the command
-        held over the step just ended (0 before the first)."""
+        held over the step just ended (0 before the first).
+        """
         return self.pressure if self.time_constant else self.applied
 
     @property
@@ -239,7 +241,8 @@ class Plant:
 
     def pressures(self) -> tuple:
         """(P_b, P_t) [kPa] = (P0b − ΔP_a, P0t + ΔP_a), eq. 8-9 as corrected in docs/paper.md,
-        with Table 2's P0b = P0t = 400 kPa (both presets)."""
+        with Table 2's P0b = P0t = 400 kPa (both presets).
+        """
         acting = self.acting
         return TABLE_2.P0b - acting, TABLE_2.P0t + acting
 
@@ -266,7 +269,8 @@ class Plant:
 
     def hold_safe(self) -> None:
         """Enter the safe state at once: drop the commands in flight and forget the last good
-        one; the caller then steps with ΔP = 0 (both muscles at their initial pressure)."""
+        one; the caller then steps with ΔP = 0 (both muscles at their initial pressure).
+        """
         self._line = deque([0.0] * self.delay_steps, maxlen=self.delay_steps)
         self.last_good = 0.0
 
@@ -305,7 +309,7 @@ class BatchPlant(Plant):
         self.qdot_m = np.full(runs, self.qdot_m)
 
     @classmethod
-    def from_config(cls, config: PlantConfig, factors: np.ndarray) -> "BatchPlant":
+    def from_config(cls, config: PlantConfig, factors: np.ndarray) -> BatchPlant:
         """R plants whose δ_i are the nominal preset's times ``factors[i, run]``."""
         factors = np.asarray(factors, dtype=float)
         runs = factors.shape[1]

@@ -21,8 +21,8 @@ be a controller whose subscription is not on the graph yet.
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Mapping, Sequence
 
 from pam_arm_common.names import UNKNOWN_NODE
 
@@ -95,7 +95,8 @@ class SenderGate:
         """Decide every ΔP waiting and every one of ``arrivals`` ((data, gid), newly taken), in
         the order they came. ``senders()`` asks the graph (:func:`graph_senders`), only when
         a publisher is not known as a controller; ``wakeup`` counts a call made because the
-        executor's subscription woke the plant."""
+        executor's subscription woke the plant.
+        """
         self.wakeups += wakeup
         held, self._waiting = self._waiting, []
         waited = {w.gid for w in held}

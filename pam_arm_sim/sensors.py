@@ -47,7 +47,7 @@ class Sensors:
         self._next = 0
 
     @classmethod
-    def from_config(cls, config) -> "Sensors":
+    def from_config(cls, config) -> Sensors:
         """From a :class:`~pam_arm_sim.plant.PlantConfig`."""
         return cls(config.position_resolution, config.position_noise, config.velocity_noise,
                    config.noise_seed)
@@ -77,7 +77,8 @@ class Sensors:
 
 class BatchSensors(Sensors):
     """The same sensors on R runs at once (arrays of R): one (2, R) draw per measured state,
-    so run j of a batch has noise of its own, not that of a single run seeded j."""
+    so run j of a batch has noise of its own, not that of a single run seeded j.
+    """
 
     def __init__(self, runs: int, resolution: float = 0.0, position_noise: float = 0.0,
                  velocity_noise: float = 0.0, seed: int = 0) -> None:

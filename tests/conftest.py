@@ -12,8 +12,8 @@ import signal
 import subprocess
 import time
 from collections import namedtuple
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest

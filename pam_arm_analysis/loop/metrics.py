@@ -62,7 +62,8 @@ SETTLE = 10.0
 
 def settled_from(duration: float, start: float = 0.0) -> float:
     """Where the settled window of a run of ``duration`` [s] from ``start`` [s] begins:
-    :data:`SETTLE` after its start, or half-way for a run shorter than twice that."""
+    :data:`SETTLE` after its start, or half-way for a run shorter than twice that.
+    """
     return start + min(SETTLE, duration / 2.0)
 
 
@@ -218,7 +219,8 @@ def high_frequency(t, x, cutoff: float = 10.0, settle: float = 0.0,
 
 def _welch(t: np.ndarray, x: np.ndarray, segment: float):
     """(frequencies [Hz], one-sided power of each segment, the window) of Welch's method as
-    :func:`high_frequency` describes it, on at least 8 samples taken as uniform."""
+    :func:`high_frequency` describes it, on at least 8 samples taken as uniform.
+    """
     n = len(x)
     dt = float(np.median(np.diff(t)))
     length = min(n, max(8, round(segment / dt)))
@@ -281,7 +283,8 @@ def _first(mask: np.ndarray) -> int:
 
 def _stays_from(t: np.ndarray, outside: np.ndarray, start: int) -> float:
     """The time after t[start] from which ``outside`` stays False; NaN when it is True at
-    the segment's last sample (not settled yet)."""
+    the segment's last sample (not settled yet).
+    """
     if not outside.any():
         return 0.0
     last = len(outside) - 1 - int(np.argmax(outside[::-1]))

@@ -31,8 +31,8 @@ from __future__ import annotations
 
 import bisect
 import os
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 from rclpy.serialization import deserialize_message
@@ -44,9 +44,18 @@ from pam_arm_analysis.loop.scenarios import NODE_CONFIGS
 from pam_arm_analysis.loop.simulate import Run
 from pam_arm_bag import BagReader
 from pam_arm_common import wire
-from pam_arm_common.names import (CONTROLLER_NODE, CONTROLLER_STATE, DELTA_P, JOINT,
-                                  JOINT_STATES, PLANT_NODE, PLANT_STATE, PLANT_STATE_FIELDS,
-                                  REFERENCE, STATE_FIELDS)
+from pam_arm_common.names import (
+    CONTROLLER_NODE,
+    CONTROLLER_STATE,
+    DELTA_P,
+    JOINT,
+    JOINT_STATES,
+    PLANT_NODE,
+    PLANT_STATE,
+    PLANT_STATE_FIELDS,
+    REFERENCE,
+    STATE_FIELDS,
+)
 from pam_arm_common.schema import from_parameters, specs
 from pam_arm_common.simtime import stamp_to_ns
 from pam_arm_control.law import ControllerConfig
@@ -144,7 +153,8 @@ class _Decoders:
 
     def row(self, topic: str, data: bytes, default: tuple[str, ...]) -> tuple[list[str], tuple]:
         """(labels, values) of a labelled Float64MultiArray (``controller_state``,
-        ``plant_state``); the labels are those of the topic's first message."""
+        ``plant_state``); the labels are those of the topic's first message.
+        """
         known = self._arrays.get(topic)
         if known is not None:
             fast = known[1].read(data)
@@ -289,7 +299,8 @@ def _from_controller(got: dict) -> dict:
 
 def _from_commands(got: dict, controller: dict) -> dict:
     """The states of ``joint_states``, each with the last ΔP received before the next state
-    (held from the one before where none came), and e, ė, s from the measured state."""
+    (held from the one before where none came), and e, ė, s from the measured state.
+    """
     order = got["state_order"]
     steps = sorted(order)
     held = np.full(len(order) + 1, _NAN)

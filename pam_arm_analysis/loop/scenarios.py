@@ -44,9 +44,10 @@ class Scenario:
     controller: ControllerConfig = ControllerConfig()
 
     @classmethod
-    def paper(cls, law: str, profile: str, **plant: object) -> "Scenario":
+    def paper(cls, law: str, profile: str, **plant: object) -> Scenario:
         """One of the paper's four runs (section 4): q0 = 1 rad, 5 % uncertainty, dt = 1 ms,
-        sines for 100 s or steps for 60 s."""
+        sines for 100 s or steps for 60 s.
+        """
         return cls(
             plant=PlantConfig(mode="lockstep", duration=PAPER_DURATIONS[profile], **plant),
             reference=ReferenceConfig(profile=profile),
@@ -54,7 +55,7 @@ class Scenario:
         )
 
     def with_parameters(self, plant: dict | None = None, reference: dict | None = None,
-                        controller: dict | None = None) -> "Scenario":
+                        controller: dict | None = None) -> Scenario:
         """A copy with some ROS-named parameters changed, e.g. ``{"sta.gain": 3.0}``."""
         return Scenario(
             from_parameters(PlantConfig, plant or {}, self.plant),
@@ -70,7 +71,8 @@ class Scenario:
 
     def parameters(self) -> dict:
         """Node name → ROS-named parameters, as the nodes would declare them; empty arrays
-        are left out (ROS cannot type them, and they are the defaults)."""
+        are left out (ROS cannot type them, and they are the defaults).
+        """
         return {node: {k: v for k, v in to_parameters(c).items() if v != ()}
                 for node, c in self.configs().items()}
 

@@ -13,8 +13,8 @@ model, law and RK4 code, with the metrics accumulated on the fly instead of full
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -293,7 +293,8 @@ class _Traces:
 
     def metrics(self, model: str, factors: np.ndarray, settle: float, p0: float) -> tuple:
         """Each run's :func:`metrics.compute`, its τ computed as :func:`simulate` does (eq.
-        1-2 with the ΔP acting at t_k) with that run's true plant."""
+        1-2 with the ΔP acting at t_k) with that run's true plant.
+        """
         nominal = preset(model)
         sig = self.signals
         out = []

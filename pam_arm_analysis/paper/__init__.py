@@ -1,7 +1,8 @@
 """The paper reproduced: :mod:`.study` (the runs the report rests on, measured),
 :mod:`.claims` (each claim with its verdict), :mod:`.figures` (like the paper's Figs. 4-24),
 :mod:`.report` (:func:`reproduce`: the report folder), :mod:`.sections` (the side studies as
-sections of it) and :mod:`.studies` (delay, robustness maps, rig)."""
+sections of it) and :mod:`.studies` (delay, robustness maps, rig).
+"""
 
 __all__ = ["reproduce"]
 

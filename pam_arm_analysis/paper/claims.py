@@ -9,8 +9,8 @@ lacks the runs it needs); :data:`CLAIMS` lists them in the report's order.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from pam_arm_analysis.formatting import DEG, LABEL, fmt
 from pam_arm_analysis.loop.metrics import P0

@@ -9,8 +9,8 @@ them as PNG files.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -218,7 +218,8 @@ def _drawings(st: Study) -> Iterator[tuple[str, Figure]]:
 
 def draw(st: Study) -> dict[str, Figure]:
     """The figures, by file stem: like the paper's Figs. 4-24, CSMC (left) beside STA
-    (right), then the side studies' (where the study has them)."""
+    (right), then the side studies' (where the study has them).
+    """
     return dict(_drawings(st))
 
 

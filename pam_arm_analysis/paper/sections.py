@@ -9,9 +9,10 @@ section, ``figures.figures(result, folder)`` its PNG files. A :class:`Section` t
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from pam_arm_analysis.formatting import Progress
 from pam_arm_analysis.paper.studies.delay import figures as delay_figures
@@ -40,7 +41,7 @@ class Section:
     figures: Callable[[Any, Path], list[str]]  #: (result, folder) → the files written
     result: Any = None  #: made already: taken as it is instead of running the study
 
-    def made(self, result) -> "Section":
+    def made(self, result) -> Section:
         """This section with its result made already (e.g. by a test)."""
         return replace(self, result=result)
 

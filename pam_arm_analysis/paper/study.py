@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pam_arm_analysis.loop import metrics
 from pam_arm_analysis.formatting import Progress, quiet, ticker
+from pam_arm_analysis.loop import metrics
 from pam_arm_analysis.loop.metrics import Metrics, StepResponse
 from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS, Scenario
 from pam_arm_analysis.loop.simulate import Run, simulate, simulate_batch
@@ -52,7 +52,8 @@ def eq30() -> StaConditions:
 
 def _eq30_gain() -> float:
     """The smallest λ (to 0.01) that eq. 30, as printed, accepts with the paper's Φ, Γm, ΓM
-    and W = 1."""
+    and W = 1.
+    """
     return math.ceil(eq30().lambda_min * 100.0) / 100.0
 
 
@@ -91,13 +92,15 @@ class Study:
 
 def parameter(run: Run, node: str, name: str, default):
     """The parameter ``name`` of ``node`` that ``run`` was made with, or ``default`` (the
-    node's own) when the run does not carry it (e.g. read back from a bag without them)."""
+    node's own) when the run does not carry it (e.g. read back from a bag without them).
+    """
     return (run.parameters or {}).get(node, {}).get(name, default)
 
 
 def _disturbance(run: Run) -> dict:
-    """max |Δf|, max |dΔf/dt| (Φ of eq. 30) and the largest jump of Δf where q̇ changes sign,
-    along a run, for the plant and controller models the run was made with."""
+    """Max |Δf|, max |dΔf/dt| (Φ of eq. 30) and the largest jump of Δf where q̇ changes sign,
+    along a run, for the plant and controller models the run was made with.
+    """
     nominal = preset(parameter(run, CONTROLLER_NODE, "model", "paper"))
     true = preset(parameter(run, PLANT_NODE, "model", "paper")).perturbed(
         parameter(run, PLANT_NODE, "uncertainty", 0.05))
@@ -114,7 +117,8 @@ def _disturbance(run: Run) -> dict:
 def _monte_carlo(scenario: Scenario, runs: int, seed: int, duration: float | None,
                  progress: Progress) -> dict:
     """The Monte Carlo batch of one law on the sines (``duration`` [s], by default the
-    scenario's), its summary and the per-run figures the histograms need."""
+    scenario's), its summary and the per-run figures the histograms need.
+    """
     if duration is not None:
         scenario = scenario.with_parameters(plant={"duration": duration})
     n = scenario.plant.steps
@@ -185,7 +189,8 @@ def study(runs: dict | None = None, progress: Progress | None = None,
 
 def segment(m: Metrics, t: float, tolerance: float = 0.1) -> StepResponse:
     """The step response of the segment starting nearest t, within ``tolerance`` [s] (a run
-    read back from a bag may start a step or so late)."""
+    read back from a bag may start a step or so late).
+    """
     step = min(m.steps, key=lambda x: abs(x.time - t))
     if abs(step.time - t) > tolerance:
         raise ValueError(f"no step of the reference near t = {t:g} s (segments start at "

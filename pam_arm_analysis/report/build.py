@@ -32,7 +32,8 @@ class ReportError(Exception):
 
 def run_names(bags: list[Path]) -> list[str]:
     """A name per bag for tables and legends: its folder's name, with as many parent folders
-    as it takes to tell two of the same name apart."""
+    as it takes to tell two of the same name apart.
+    """
     paths = [Path(os.path.abspath(b)) for b in bags]
     if len(set(paths)) < len(paths):
         twice = next(str(b) for b, p in zip(bags, paths) if paths.count(p) > 1)

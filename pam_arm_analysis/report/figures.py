@@ -10,8 +10,8 @@ shows its full band at a fraction of the points.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -39,7 +39,8 @@ POINTS = 4000
 
 def envelope(t: np.ndarray, x: np.ndarray, points: int = POINTS) -> tuple[np.ndarray, np.ndarray]:
     """(t, x) with at most ``points`` samples: the min and the max of each bin, in time
-    order, so that a trace keeps its extremes (a chattering band stays a band)."""
+    order, so that a trace keeps its extremes (a chattering band stays a band).
+    """
     t, x = np.asarray(t, float), np.asarray(x, float)
     bins = points // 2
     if len(t) <= points:
@@ -143,7 +144,8 @@ def _pressures(runs) -> Figure | None:
 
 def draw(runs: list[tuple[RunMeasures, Run]]) -> dict[str, Figure]:
     """The figures of :data:`FIGURES` for ``runs`` (measures with their run), by file stem;
-    ``pressures`` only when a run has them."""
+    ``pressures`` only when a run has them.
+    """
     runs = [(m, scored(run)) for m, run in runs]
     out = {
         "tracking": _tracking(runs),

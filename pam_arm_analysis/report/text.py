@@ -1,5 +1,6 @@
 """The words of ``pam-arm report``: one table with a column per run, the best of each metric
-in bold, ratios to the first run, the steps' responses, and the figures. No ROS here."""
+in bold, ratios to the first run, the steps' responses, and the figures. No ROS here.
+"""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ __all__ = ["markdown", "best"]
 def best(runs: list[RunMeasures], key: str) -> str | None:
     """The name of the run with the lowest value of metric ``key``; None with a single run,
     when no run has a value, or when every run has the same (no run is better); a tie for
-    the lowest goes to the first."""
+    the lowest goes to the first.
+    """
     have = [(m.values[key].value, i) for i, m in enumerate(runs) if m.values[key].value is not None]
     if len(runs) < 2 or not have or (len(have) == len(runs)
                                      and len({value for value, _ in have}) == 1):

@@ -13,8 +13,8 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from typing import Callable, Iterator, Sequence
 
 from pam_arm_analysis.sweeps.errors import ExtraMissing, SchedulerError, SpecError
 from pam_arm_common.schema import require
@@ -38,7 +38,8 @@ def need_extra(what: str, modules: tuple[str, ...]) -> None:
 
 def check_counts(**options) -> None:
     """SpecError unless every option given (not None) is an integer >= 1; the options are
-    named as on the command line (``workers`` → ``--workers``)."""
+    named as on the command line (``workers`` → ``--workers``).
+    """
     for name, value in options.items():
         ok = value is None or (isinstance(value, int) and not isinstance(value, bool)
                                and value >= 1)
@@ -49,7 +50,8 @@ class Engine:
     """Runs rounds of tasks here (one worker), on a process pool (``workers`` > 1), or on
     Dask (a ``client`` of the caller's, a ``scheduler`` address, or a ``LocalCluster`` of
     ``dask_local`` single-threaded workers). A context manager: :meth:`close` on exit stops
-    what it started; on an error or Ctrl-C no queued task of a local pool is started."""
+    what it started; on an error or Ctrl-C no queued task of a local pool is started.
+    """
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None,
                  dask_local: int | None = None, client=None) -> None:
@@ -60,7 +62,7 @@ class Engine:
         self._client, self._owned = client, None
         self._pool = None
 
-    def __enter__(self) -> "Engine":
+    def __enter__(self) -> Engine:
         if self.dask and self._client is None:
             # Connected now, so that an unreachable scheduler is said before anything runs.
             self._client, self._owned = _dask_client(self._scheduler, self._dask_local)
@@ -87,7 +89,8 @@ class Engine:
 
     def as_completed(self, fn: Callable, items: Sequence) -> Iterator[tuple[int, object]]:
         """(index of the item, ``fn(item)``) for every item, as each task finishes (in item
-        order with one worker, computed as the caller asks for them)."""
+        order with one worker, computed as the caller asks for them).
+        """
         if self.dask:
             yield from self._on_dask(fn, items)
         elif self.workers <= 1:
@@ -99,7 +102,8 @@ class Engine:
     def map(self, fn: Callable, items: Sequence,
             done: Callable[[int], None] | None = None) -> list:
         """``[fn(item) for item in items]``, the tasks spread over the workers; ``done(1)``
-        after each one finishes."""
+        after each one finishes.
+        """
         out: list = [None] * len(items)
         for i, result in self.as_completed(fn, items):
             out[i] = result
@@ -154,7 +158,8 @@ def _dask_client(scheduler: str | None, dask_local: int | None):
 def progress_reporter(progress, done: int, total: int, unit: str = "run"):
     """(update(n), close(keep=True)) for a tqdm bar on stderr (``progress`` True), a callback
     ``progress(done, total)``, or nothing (False). ``close(False)`` wipes the bar from a
-    terminal: an error line then stands alone."""
+    terminal: an error line then stands alone.
+    """
     if callable(progress):
         state = [done]
 

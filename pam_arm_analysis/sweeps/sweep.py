@@ -32,10 +32,10 @@ import dataclasses
 import os
 import platform
 from collections import Counter
+from collections.abc import Callable
 from functools import partial
 from importlib import metadata
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import yaml
@@ -78,7 +78,8 @@ def metric_names(spec: SweepSpec) -> tuple[str, ...]:
 
 def _batch(spec: SweepSpec, point: int, runs: np.ndarray) -> tuple[dict, np.ndarray]:
     """The draws ``runs`` of one point at once: metric → array, and their (8, R) factors.
-    With every metric, in slices of runs whose traces fit :data:`TRACE_BUDGET`."""
+    With every metric, in slices of runs whose traces fit :data:`TRACE_BUDGET`.
+    """
     scenario = spec.scenario(point)
     factors = run_factors(spec, runs, scenario.plant.uncertainty)
     if spec.metrics != "all":
@@ -94,7 +95,8 @@ def _batch(spec: SweepSpec, point: int, runs: np.ndarray) -> tuple[dict, np.ndar
 
 def _single(spec: SweepSpec, point: int) -> tuple[dict, np.ndarray]:
     """The one run of a point without draws, as ``pam-arm simulate`` runs it: a batch of one
-    run is ~20x slower than the scalar loop, whose floats are the command's own."""
+    run is ~20x slower than the scalar loop, whose floats are the command's own.
+    """
     scenario = spec.scenario(point)
     factors = run_factors(spec, np.array([point]), scenario.plant.uncertainty)
     names = metric_names(spec)
@@ -175,7 +177,8 @@ def _prepare(spec: SweepSpec, output: Path, versions: dict) -> None:
 
 def _atomic(path: Path, write: Callable[[Path], None]) -> None:
     """``write(tmp)`` then rename onto ``path``, the data synced first: a reader (or a rerun
-    after a crash of the machine) sees the whole file or none."""
+    after a crash of the machine) sees the whole file or none.
+    """
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     write(tmp)
     with open(tmp, "rb") as f:
@@ -190,7 +193,8 @@ def _atomic_write(path: Path, data: bytes) -> None:
 def _done(output: Path) -> list[tuple[int, int]]:
     """The run ranges of the chunk files already written. A chunk that cannot be read or
     holds the wrong number of rows (a disk that lost it) is set aside as ``*.bad`` and
-    computed again."""
+    computed again.
+    """
     import pyarrow.parquet as pq
 
     out = []
@@ -218,7 +222,8 @@ def _write_chunk(output: Path, start: int, stop: int, columns: dict) -> None:
 
 def _assemble(spec: SweepSpec, output: Path) -> Path:
     """runs.parquet from the chunk files, in run order, every run exactly once, with the spec
-    in the file's metadata (key ``pam_arm.sweep.spec``, YAML)."""
+    in the file's metadata (key ``pam_arm.sweep.spec``, YAML).
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -242,7 +247,8 @@ def tasks(spec: SweepSpec, ranges: list[tuple[int, int]], slots: int) -> list[tu
     """The tasks of the chunks ``ranges``: each chunk cut where its points change (a point's
     draws are one batch whatever the task, so a cut there costs nothing and the progress bar
     moves point by point), then, while there are fewer tasks than ``slots`` (workers idle),
-    the widest cut in two. Each task is a range of runs inside one chunk."""
+    the widest cut in two. Each task is a range of runs inside one chunk.
+    """
     out = []
     for start, stop in ranges:
         edges = range(start - start % spec.runs_per_point + spec.runs_per_point, stop,
@@ -313,7 +319,8 @@ def sweep(spec: SweepSpec, output: Path, workers: int | None = None, chunk_size:
 def _run_tasks(spec: SweepSpec, output: Path, engine: Engine, ranges: list, work: list,
                report: Callable[[int], None]) -> None:
     """Every task of ``work`` on the engine; each chunk of ``ranges`` written as soon as its
-    tasks are all done."""
+    tasks are all done.
+    """
     starts = [a for a, _ in ranges]
     chunk_of = [bisect.bisect_right(starts, start) - 1 for start, _ in work]
     parts: dict[int, dict[int, dict]] = {c: {} for c in range(len(ranges))}

@@ -11,9 +11,9 @@ such, never hidden by the median.
 from __future__ import annotations
 
 import csv
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from matplotlib import colormaps
@@ -21,8 +21,8 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.image import AxesImage
 
-from pam_arm_analysis.sweeps.sweep import metric_names
 from pam_arm_analysis.sweeps.errors import SpecError
+from pam_arm_analysis.sweeps.sweep import metric_names
 from pam_arm_analysis.sweeps.sweep_spec import SweepSpec
 
 __all__ = ["Map", "check_map", "compute_map", "write_map", "map_stem", "heatmap"]
@@ -88,7 +88,8 @@ def map_stem(m: Map) -> str:
 def heatmap(ax, data: np.ndarray, xticks: list[str], yticks: list[str], norm: Normalize,
             text: Callable[[float], str] = "{:.3g}".format) -> AxesImage:
     """One map's cells on ``ax``: colours by ``norm``, each cell's value written in it (white
-    on the dark half of the scale), the grid's values as ticks; NaN cells grey."""
+    on the dark half of the scale), the grid's values as ticks; NaN cells grey.
+    """
     cmap = colormaps["viridis"].with_extremes(bad="0.8")
     image = ax.imshow(data, origin="lower", aspect="auto", norm=norm, cmap=cmap)
     ax.set_xticks(range(len(xticks)), xticks)
@@ -119,7 +120,8 @@ def _figure(m: Map) -> Figure:
 
 def write_map(m: Map, folder: Path) -> tuple[Path, Path]:
     """``folder/STEM.png`` (median and worst heatmaps) and ``folder/STEM.csv`` (one row per
-    cell: x, y, runs, median, worst)."""
+    cell: x, y, runs, median, worst).
+    """
     folder.mkdir(parents=True, exist_ok=True)
     png, table = folder / f"{map_stem(m)}.png", folder / f"{map_stem(m)}.csv"
     _figure(m).savefig(png)

@@ -38,6 +38,10 @@ from typing import NoReturn
 import numpy as np
 import yaml
 
+from pam_arm_analysis.loop.metrics import SETTLE
+from pam_arm_analysis.loop.scenarios import NODE_CONFIGS as NODES
+from pam_arm_analysis.loop.scenarios import PAPER_DURATIONS, Scenario
+from pam_arm_analysis.sweeps.errors import SpecError
 from pam_arm_common.names import CONTROLLER_NODE, PLANT_NODE, PROFILES, REFERENCE_NODE
 from pam_arm_common.param_text import load as load_yaml
 from pam_arm_common.schema import finite, from_parameters, refuse, specs, to_parameters
@@ -45,11 +49,6 @@ from pam_arm_common.schema import integer as schema_integer
 from pam_arm_common.schema import require as schema_require
 from pam_arm_reference.trajectories import ReferenceConfig
 from pam_arm_sim.plant import PlantConfig
-
-from pam_arm_analysis.loop.metrics import SETTLE
-from pam_arm_analysis.loop.scenarios import NODE_CONFIGS as NODES
-from pam_arm_analysis.loop.scenarios import PAPER_DURATIONS, Scenario
-from pam_arm_analysis.sweeps.errors import SpecError
 
 __all__ = ["SweepSpec", "NODES", "load", "parse", "parse_runs", "check_point",
            "check_value", "parameter_key", "fail", "integer", "number", "require", "read",
@@ -81,7 +80,8 @@ def integer(key: str, value, low: int) -> int:
 def number(key: str, value, low: float | None = None, high: float | None = None,
            high_open: bool = False) -> float:
     """``value`` as a finite float in [low, high] ([low, high) with ``high_open``; a bound
-    None is none); SpecError ``"key = value: rule"`` otherwise."""
+    None is none); SpecError ``"key = value: rule"`` otherwise.
+    """
     return finite(key, value, low=low, high=high, high_open=high_open, error=SpecError)
 
 
@@ -98,7 +98,8 @@ def _plain(value):
 @dataclass(frozen=True)
 class SweepSpec:
     """A checked sweep spec; ``grid`` keeps the keys in the order given (the last varies
-    fastest over the points, as :func:`itertools.product`)."""
+    fastest over the points, as :func:`itertools.product`).
+    """
 
     profile: str
     duration: float
@@ -160,7 +161,8 @@ def _scenario(profile: str, duration: float, params: dict) -> Scenario:
 
 def run_generator(seed: int, run: int) -> np.random.Generator:
     """The generator of global run ``run``: ``SeedSequence(seed).spawn(n)[run]`` for any
-    n > run, built without spawning the others."""
+    n > run, built without spawning the others.
+    """
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(run,)))
 
 
@@ -196,7 +198,8 @@ _NOISE = {("pam_arm_sim", "position_noise"), ("pam_arm_sim", "velocity_noise")}
 
 def check_value(where: str, node: str, name: str, value, params: dict, scenario_keys) -> object:
     """``value`` of ``node:name`` in its own type, checked against its schema on top of the
-    other parameters ``params``; SpecError naming ``where`` otherwise."""
+    other parameters ``params``; SpecError naming ``where`` otherwise.
+    """
     config_cls = NODES[node]
     trial = {n: dict(v) for n, v in params.items()}
     trial.setdefault(node, {})[name] = value
@@ -267,7 +270,8 @@ def parse_runs(raw: dict, metrics: str = METRIC_SETS[0]) -> SweepSpec:
     """The keys a sweep shares with other specs of runs (a tune spec's) — ``scenario``,
     ``base``, ``draws``, ``spread``, ``seed``, ``metrics`` (default ``metrics``) — as a spec of
     one point, no grid; SpecError naming the key that is wrong. The caller checks the keys of
-    its own and that there are no others."""
+    its own and that there are no others.
+    """
     scenario_keys = _scenario_keys(raw.get("scenario", {}))
     base = _base(raw.get("base"), scenario_keys)
     draws = integer("draws", raw.get("draws", 0), 0)
@@ -283,7 +287,8 @@ def parse_runs(raw: dict, metrics: str = METRIC_SETS[0]) -> SweepSpec:
 
 def check_point(spec: SweepSpec, point: int, where: str) -> None:
     """SpecError naming ``where`` unless grid point ``point`` of ``spec`` makes runs: the
-    rules between parameters hold, a duration > 0, settle within it."""
+    rules between parameters hold, a duration > 0, settle within it.
+    """
     try:
         duration = spec.scenario(point).plant.duration
         if duration == 0.0:
@@ -297,7 +302,8 @@ def check_point(spec: SweepSpec, point: int, where: str) -> None:
 
 def parse(raw) -> SweepSpec:
     """A :class:`SweepSpec` from a spec's mapping; :class:`SpecError` naming the key that is
-    wrong otherwise, every grid point included (cross-parameter rules)."""
+    wrong otherwise, every grid point included (cross-parameter rules).
+    """
     require(isinstance(raw, dict), "spec", raw, f"must be a mapping with {', '.join(TOP_KEYS)}")
     for key in raw:
         if key not in TOP_KEYS:

@@ -27,9 +27,9 @@ interrupt goes on to the caller.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -49,14 +49,16 @@ PAPER_GENERATION = -1
 @dataclass(frozen=True)
 class Objective:
     """The cost of a candidate (its values in the order of ``spec.keys``); picklable, so a
-    worker process or a Dask worker runs :meth:`evaluate`."""
+    worker process or a Dask worker runs :meth:`evaluate`.
+    """
 
     spec: TuneSpec
 
     def evaluate(self, values) -> dict:
         """The candidate's row: its gains, every metric's mean and worst over the draws, and
         ``cost_mean`` = Σ weight·mean, ``cost_worst`` = Σ weight·worst, ``cost`` = their mix
-        by ``worst``. A draw that diverged (NaN) makes the metric and the cost NaN."""
+        by ``worst``. A draw that diverged (NaN) makes the metric and the cost NaN.
+        """
         spec = self.spec
         # Gains that overflow are what a search meets: they show as the row's inf or NaN.
         with np.errstate(all="ignore"):
@@ -83,7 +85,8 @@ def energy(row: dict) -> float:
 
 def bound_candidates(spec: TuneSpec) -> list[tuple[str, str, tuple]]:
     """(key, ``low`` or ``high``, values) of each bound checked before the optimizer: that
-    bound, the other gains at the paper's clipped to their bounds."""
+    bound, the other gains at the paper's clipped to their bounds.
+    """
     centre = [min(max(v, low), high) for (_, low, high), v in zip(spec.bounds, spec.paper())]
     out = []
     for i, (key, low, high) in enumerate(spec.bounds):
@@ -99,7 +102,8 @@ class _Search:
     (with the bound checks), then each population of ``differential_evolution`` (its map,
     a candidate a task; DE's own wrapper of the objective is not shipped: the rows carry more
     than the energy it returns). A row is kept as soon as its task is done, so that an
-    interrupt loses only what was still running."""
+    interrupt loses only what was still running.
+    """
 
     def __init__(self, spec: TuneSpec, engine: Engine, done: Callable[[int], None]):
         self.spec, self.engine, self.done = spec, engine, done
@@ -110,7 +114,8 @@ class _Search:
 
     def _round(self, candidates: list, generation: int) -> list[dict]:
         """The rows of ``candidates``, in their order, each kept in :attr:`rows` (with its
-        ``evaluation`` and ``generation``) as it finishes."""
+        ``evaluation`` and ``generation``) as it finishes.
+        """
         first = len(self.rows) if generation != PAPER_GENERATION else 0
         out: list = [None] * len(candidates)
         for i, row in self.engine.as_completed(self.objective.evaluate, candidates):
@@ -123,7 +128,8 @@ class _Search:
 
     def check(self) -> None:
         """Score the baseline and check every bound (module docstring); SpecError naming the
-        first bound without a finite cost."""
+        first bound without a finite cost.
+        """
         checks = bound_candidates(self.spec)
         rows = self._round([self.spec.paper()] + [v for _, _, v in checks], PAPER_GENERATION)
         for (key, side, values), row in zip(checks, rows[1:]):
@@ -156,7 +162,8 @@ class _Search:
 
     def result(self, versions: dict) -> TuneResult:
         """What was found so far: the least cost of the optimizer's rows if it is below the
-        baseline's, else the baseline."""
+        baseline's, else the baseline.
+        """
         rows = sorted(self.rows, key=lambda r: r["evaluation"])
         costs = [energy(row) for row in rows]
         best = 1 + int(np.argmin(costs[1:])) if len(costs) > 1 else 0

@@ -48,7 +48,8 @@ TRACKING, CHATTERING = "rms_error", "total_variation"
 @dataclass
 class TuneResult:
     """What a tuning found: every row (the baseline, the paper's gains, first), which one was
-    chosen, the optimizer's account."""
+    chosen, the optimizer's account.
+    """
 
     spec: TuneSpec
     rows: list  #: one dict per evaluation, in evaluation order; rows[0] = the paper's gains
@@ -79,7 +80,8 @@ class TuneResult:
 
 def pareto_front(x, y) -> list[int]:
     """Indices of the points no other point beats on both x and y (lower is better), by
-    increasing x; non-finite points are left out, a repeated point is kept once."""
+    increasing x; non-finite points are left out, a repeated point is kept once.
+    """
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     order = [i for i in np.lexsort((y, x)) if math.isfinite(x[i]) and math.isfinite(y[i])]
     front, lowest = [], math.inf
@@ -220,7 +222,8 @@ def write(result: TuneResult, output: Path) -> dict[str, Path]:
 
 def summary(result: TuneResult, output: Path) -> str:
     """The command's last line: how many candidates were scored (as the progress bar counts
-    them), what was chosen and where the report is."""
+    them), what was chosen and where the report is.
+    """
     gains = ", ".join(f"{key.partition(':')[2]} = {result.best[key]:.6g}"
                       for key in result.spec.keys)
     head = (f"{result.scored} candidates (the paper's gains, {result.checked} bounds checked, "

@@ -33,8 +33,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from pam_arm_common.names import CONTROLLER_NODE, LAWS
-from pam_arm_common.schema import spec as schema_entry
 from pam_arm_analysis.sweeps.sweep import metric_names
 from pam_arm_analysis.sweeps.sweep_spec import (
     NODES,
@@ -49,6 +47,8 @@ from pam_arm_analysis.sweeps.sweep_spec import (
     read,
     require,
 )
+from pam_arm_common.names import CONTROLLER_NODE, LAWS
+from pam_arm_common.schema import spec as schema_entry
 
 __all__ = ["TuneSpec", "parse", "load", "score", "STATS", "DEFAULT_WEIGHTS"]
 
@@ -98,7 +98,8 @@ class TuneSpec:
     @property
     def budget(self) -> int:
         """Most candidates the optimizer evaluates: its first population and ``maxiter``
-        generations of as many (scipy: popsize × the number of parameters, at least 5)."""
+        generations of as many (scipy: popsize × the number of parameters, at least 5).
+        """
         size = max(5, self.popsize * len(self.bounds))
         return size * (self.maxiter + 1)
 
@@ -108,7 +109,8 @@ class TuneSpec:
 
     def paper(self) -> tuple[float, ...]:
         """The tuned parameters' defaults: the paper's gains (λ = 1, k = 1, STA λ = 2, W = 1,
-        ρ = 0.5)."""
+        ρ = 0.5).
+        """
         return tuple(float(schema_entry(NODES[CONTROLLER_NODE], key.partition(":")[2]).default)
                      for key in self.keys)
 
@@ -230,7 +232,8 @@ def parse(raw) -> TuneSpec:
     otherwise. Both corners of the bounds are checked as whole scenarios (the rules between
     parameters), and the budget against what can finish, before anything runs. Whether the
     closed loop runs at the bounds is checked by :func:`~pam_arm_analysis.sweeps.tune.tune`
-    (it takes runs)."""
+    (it takes runs).
+    """
     require(isinstance(raw, dict), "spec", raw, f"must be a mapping with {', '.join(TOP_KEYS)}")
     for key in raw:
         if key not in TOP_KEYS:

@@ -19,7 +19,8 @@ message from it when the node asks.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -42,7 +43,8 @@ __all__ = ["SimClock", "wall_timer"]
 
 def wall_timer(node: Node, period: float, callback: Callable[[], Any]):
     """A timer on the steady clock: watchdogs and pacing must run on wall time even when the
-    node's clock is sim time (which stands still while a lockstep run waits)."""
+    node's clock is sim time (which stands still while a lockstep run waits).
+    """
     return node.create_timer(period, callback, clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
 
@@ -71,7 +73,8 @@ class SimClock:
 
     def now(self) -> int:
         """The node's clock [ns] (sim or wall time, as ``use_sim_time`` says); polled, the
-        newest ``/clock`` waiting is taken first, so that it runs the clocks' jump callbacks."""
+        newest ``/clock`` waiting is taken first, so that it runs the clocks' jump callbacks.
+        """
         if self._polled is not None:
             taken = self._polled.take()
             if taken is not None:

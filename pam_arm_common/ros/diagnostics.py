@@ -12,7 +12,7 @@ doing, so the reports are tested as plain values.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -36,7 +36,8 @@ class Diagnostics:
     """Publishes ``task``'s :class:`Report` on ``/diagnostics`` every ``period`` s of wall time
     (a node whose loop is stalled on sim time must still say so), stamped with ``stamp()``
     [ns] when given (the plant, whose clock is wall time, gives its sim time), else with the
-    node's clock."""
+    node's clock.
+    """
 
     def __init__(self, node: Node, task: str, report: Callable[[], Report],
                  period: float = 1.0, stamp: Callable[[], int] | None = None) -> None:

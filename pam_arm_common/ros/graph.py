@@ -1,9 +1,10 @@
 """Questions to the ROS graph: whether a publisher reaches its subscribers, and nodes named as
-users write them."""
+users write them.
+"""
 
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 from rclpy.node import Node
 
@@ -26,7 +27,8 @@ def matched(node: Node, publisher, needs: tuple[str, str] | None = None) -> bool
 
 def node_key(node: Node, name: str) -> tuple[str, str]:
     """(namespace, name) of a node named as users write it: relative names are in ``node``'s
-    namespace, as topic names are."""
+    namespace, as topic names are.
+    """
     if name.startswith("/"):
         namespace, _, base = name.rpartition("/")
         return namespace or "/", base
@@ -35,6 +37,7 @@ def node_key(node: Node, name: str) -> tuple[str, str]:
 
 def reaches_all(node: Node, publisher, names: Iterable[str]) -> bool:
     """Whether ``publisher`` is matched to every subscriber its topic shows, and the nodes
-    ``names`` (a ``wait_for``) are among them: what a first message needs to reach them."""
+    ``names`` (a ``wait_for``) are among them: what a first message needs to reach them.
+    """
     keys = [node_key(node, n) for n in names]
     return matched(node, publisher) and all(matched(node, publisher, needs=k) for k in keys)

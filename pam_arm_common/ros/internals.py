@@ -42,8 +42,9 @@ from __future__ import annotations
 import ctypes
 import os
 import re
+from collections.abc import Callable
 from importlib import metadata
-from typing import Any, Callable
+from typing import Any
 
 from rclpy.clock import ClockType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rcl
@@ -66,7 +67,8 @@ RCLPY_VERSION = "7.1.6"
 
 def installed_rclpy_version() -> str | None:
     """The version of the rclpy installed: the wheel's (``ros-rclpy``), else the ``package.xml``
-    of a ROS install; None when neither tells."""
+    of a ROS install; None when neither tells.
+    """
     try:
         return metadata.version("ros-rclpy")
     except metadata.PackageNotFoundError:
@@ -102,7 +104,8 @@ class UnservedSubscription:
     """A subscription of ``node`` made as ``Node.create_subscription`` makes one (rclpy's C
     ``Subscription``), but that no executor serves: its owner takes from it when it wants
     (:meth:`take`, or a :class:`SerializedTaker`) and :meth:`destroy` s it before the node,
-    which does not know it."""
+    which does not know it.
+    """
 
     def __init__(self, node: Node, msg_type, topic: str, qos: QoSProfile) -> None:
         check_is_valid_msg_type(msg_type)  # loads the type support the constructor needs
@@ -163,7 +166,8 @@ for _struct, _size in ((_Allocator, 40), (_Bytes, 64), (_Gid, 24), (_MessageInfo
 
 def _loaded(name: str) -> ctypes.CDLL:
     """The copy of library ``name`` that rclpy has mapped into this process: a second copy
-    would have state of its own (its error string, for one)."""
+    would have state of its own (its error string, for one).
+    """
     with open("/proc/self/maps") as maps:
         for line in maps:
             path = line.split()[-1]
@@ -193,7 +197,8 @@ _reset_error = _bind(_rcutils, "rcutils_reset_error", None)
 class SerializedTaker:
     """rcl's take of a serialized message, with its message info, from ``subscription``, into
     one buffer reused for every message: take from one thread only, never after the
-    subscription is destroyed, and :meth:`close` it then."""
+    subscription is destroyed, and :meth:`close` it then.
+    """
 
     def __init__(self, subscription: UnservedSubscription) -> None:
         self._handle, self._topic = subscription._handle, subscription.topic_name
@@ -205,7 +210,8 @@ class SerializedTaker:
 
     def take(self) -> tuple[bytes, bytes] | None:
         """The next message waiting (serialized) and its publisher's gid (16 bytes, as
-        ``TopicEndpointInfo.endpoint_gid``), or None when none waits."""
+        ``TopicEndpointInfo.endpoint_gid``), or None when none waits.
+        """
         with self._handle:  # keeps a destroy waiting until the take is done
             ret = _take(self._handle.pointer, ctypes.byref(self._buffer),
                         ctypes.byref(self._info), None)
@@ -228,14 +234,16 @@ class SerializedTaker:
 def parameter_overrides(node: Node) -> dict[str, Any]:
     """The start values given to ``node`` (``-p``, YAML, ``parameter_overrides``): name →
     ``Parameter``. The node's own dict (kept by rclpy since Foxy): a value changed in it is
-    the one ``declare_parameter`` then finds."""
+    the one ``declare_parameter`` then finds.
+    """
     return getattr(node, "_parameter_overrides", {})
 
 
 def destroy_parameter_client(node: Node, client) -> None:
     """Destroy an ``AsyncParameterClient``'s service clients: rclpy 7.1.6's has no destroy(),
     and its six clients are the node's, so each client made for a node that came and went
-    would stay behind."""
+    would stay behind.
+    """
     for name in ("_get_parameter_client", "_list_parameter_client", "_set_parameter_client",
                  "_get_parameter_types_client", "_describe_parameters_client",
                  "_set_parameters_atomically_client"):
@@ -249,7 +257,8 @@ def destroy_parameter_client(node: Node, client) -> None:
 def take_over_time_source(node: Node):
     """``node``'s ``TimeSource``, its ``/clock`` subscription gone: it never makes another
     one when ``use_sim_time`` is switched on again (it still switches the clocks between the
-    times), and :func:`set_ros_time` sets it from outside."""
+    times), and :func:`set_ros_time` sets it from outside.
+    """
     source = node._time_source
     source._subscribe_to_clock_topic = lambda: None
     if source._clock_sub is not None:
@@ -260,7 +269,8 @@ def take_over_time_source(node: Node):
 
 def set_ros_time(source, t_ns: int) -> None:
     """Set the clocks of ``source`` to sim time ``t_ns`` [ns], as its own ``/clock`` callback
-    would (their jump callbacks run)."""
+    would (their jump callbacks run).
+    """
     time = source._last_time_set = Time(nanoseconds=t_ns, clock_type=ClockType.ROS_TIME)
     for clock in source._associated_clocks:
         clock.set_ros_time_override(time)
@@ -270,7 +280,8 @@ def set_ros_time(source, t_ns: int) -> None:
 
 def intercept_change_state(node, handler: Callable) -> Callable:
     """Make ``handler(request, response)`` the callback of the lifecycle node's
-    ``change_state`` service; returns rclpy's own callback, for ``handler`` to call."""
+    ``change_state`` service; returns rclpy's own callback, for ``handler`` to call.
+    """
     service = node._service_change_state
     original, service.callback = service.callback, handler
     return original
@@ -289,7 +300,8 @@ def lifecycle_transitions(node) -> list[tuple[int, str]]:
 def destroy_state_machine(node) -> None:
     """Destroy a lifecycle node's state machine (a plain node has none): rclpy 7.1.6 leaves
     it, and it holds the node, which collected later would unregister the ``/rosout``
-    publisher of the next node of its name."""
+    publisher of the next node of its name.
+    """
     machine = getattr(node, "_state_machine", None)
     if machine is not None:
         machine.destroy_when_not_in_use()
@@ -299,5 +311,6 @@ def destroy_state_machine(node) -> None:
 
 def deliver_message_info(subscription: Subscription) -> None:
     """Hand ``subscription``'s callback the message info too, though it was made with a
-    callback of one argument (rclpy chooses from the callback's signature)."""
+    callback of one argument (rclpy chooses from the callback's signature).
+    """
     subscription._callback_type = Subscription.CallbackType.WithMessageInfo

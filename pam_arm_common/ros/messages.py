@@ -1,6 +1,7 @@
 """Message classes: by type name, for endpoints of topics known only at run time (a
 recorder's, a replay's, the bridge's), and of each loop topic, from
-:data:`pam_arm_common.names.TOPIC_TYPES`."""
+:data:`pam_arm_common.names.TOPIC_TYPES`.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ __all__ = ["message_class", "topic_class"]
 
 def message_class(type_name: str) -> Any:
     """The generated Python class of ``pkg/msg/Type`` (also ``pkg/Type``); LookupError when
-    the interface package is not installed."""
+    the interface package is not installed.
+    """
     parts = type_name.split("/")
     if len(parts) == 2:
         parts = [parts[0], "msg", parts[1]]
@@ -33,5 +35,6 @@ def message_class(type_name: str) -> Any:
 @functools.cache
 def topic_class(topic: str) -> Any:
     """The message class of the loop topic ``topic`` (a name of :data:`TOPIC_TYPES`, e.g.
-    ``JOINT_STATES``)."""
+    ``JOINT_STATES``).
+    """
     return message_class(TOPIC_TYPES[topic])

@@ -1,10 +1,12 @@
 """A node's parameters declared from a config dataclass of :mod:`pam_arm_common.schema`: the
 schema → ROS parameters bridge (descriptors, start values, validation and application of
-changes at run time), and ``use_sim_time`` on by default."""
+changes at run time), and ``use_sim_time`` on by default.
+"""
 
 from __future__ import annotations
 
-from typing import Any, Callable, Iterable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -56,7 +58,8 @@ def _descriptor(spec: Spec) -> ParameterDescriptor:
 
 def _as_declared(parameter: Parameter, spec: Spec | None) -> Parameter:
     """An integer (array) given for a double (array) parameter, as a double: users type
-    ``csmc.gain:=2``, and rclpy would refuse it as the wrong type."""
+    ``csmc.gain:=2``, and rclpy would refuse it as the wrong type.
+    """
     if spec is None:
         return parameter
     if spec.kind == "double" and parameter.type_ == Parameter.Type.INTEGER:
@@ -69,7 +72,8 @@ def _as_declared(parameter: Parameter, spec: Spec | None) -> Parameter:
 
 def _python_value(value: Any) -> Any:
     """ROS parameter value → the config's Python value (arrays become tuples; an array
-    declared empty and never set is not set: None)."""
+    declared empty and never set is not set: None).
+    """
     if value is None:
         return ()
     if isinstance(value, (list, tuple)) or type(value).__name__ == "array":

@@ -1,13 +1,14 @@
 """The main() of every pam-arm process: :func:`run` inits rclpy, builds the process's nodes,
 spins them and always cleans up; :class:`StartupError` is a node that cannot start, said in one
-line."""
+line.
+"""
 
 from __future__ import annotations
 
 import signal
 import sys
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import rclpy
 from rclpy.duration import Duration
@@ -30,7 +31,8 @@ class StartupError(Exception):
 
 def _drain(executor, quiet: float = 0.05, limit: float = 1.0) -> None:
     """Handle what is still in flight (the last answer of a run, on its way to a recorder in
-    this process) until nothing has come for ``quiet`` seconds, at most ``limit``."""
+    this process) until nothing has come for ``quiet`` seconds, at most ``limit``.
+    """
     deadline = time.monotonic() + limit
     last = time.monotonic()
     while time.monotonic() < deadline and time.monotonic() - last < quiet:
@@ -43,7 +45,8 @@ def _drain(executor, quiet: float = 0.05, limit: float = 1.0) -> None:
 def _flush(nodes: list[Node], limit: float = 2.0) -> None:
     """Wait (at most ``limit`` seconds in all) until every reliable sample published is
     acknowledged: a process that exits at once takes the last states of a run with it, out of
-    reach of a recorder or plot in another process that had not acknowledged them yet."""
+    reach of a recorder or plot in another process that had not acknowledged them yet.
+    """
     deadline = time.monotonic() + limit
     for node in nodes:
         for publisher in node.publishers:

@@ -9,7 +9,7 @@ free of ROS.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from rclpy.duration import Duration
 from rclpy.qos import (
@@ -47,7 +47,8 @@ def _ns(duration: Duration) -> int:
 
 def qos_from_profile(profile: QoSProfile) -> Qos:
     """A profile (e.g. a publisher's, from ``get_publishers_info_by_topic``) as rosbag2
-    stores it."""
+    stores it.
+    """
     return Qos(
         history=_name(profile.history),
         depth=int(profile.depth),
@@ -71,7 +72,8 @@ def _enum(cls, name: str, fallback):
 
 def profile_from_qos(qos: Qos, depth: int = DEFAULT_DEPTH) -> QoSProfile:
     """A profile to create an endpoint with; an ``unknown`` history (what discovery reports)
-    becomes KEEP_LAST(``depth``), other unknown policies the system default."""
+    becomes KEEP_LAST(``depth``), other unknown policies the system default.
+    """
     history = _enum(HistoryPolicy, qos.history, HistoryPolicy.KEEP_LAST)
     if history == HistoryPolicy.SYSTEM_DEFAULT:
         history = HistoryPolicy.KEEP_LAST
@@ -93,7 +95,8 @@ def adapt_request_to_offers(offers: Sequence[Qos], depth: int) -> QoSProfile:
     (``Rosbag2QoS::adapt_request_to_offers``): reliable only if every publisher is, transient
     local only if every publisher is (so that one subscription matches them all); deadline,
     lifespan and liveliness left unspecified. History KEEP_LAST(``depth``): rosbag2 keeps 10,
-    a recorder at 1 kHz wants more slack."""
+    a recorder at 1 kHz wants more slack.
+    """
     profile = QoSProfile(depth=depth)
     if offers and all(q.reliability == "reliable" for q in offers):
         profile.reliability = ReliabilityPolicy.RELIABLE
@@ -116,7 +119,8 @@ def adapt_offer_to_recorded_offers(offers: Sequence[Qos]) -> QoSProfile:
     """The publisher profile rosbag2 plays a topic with
     (``Rosbag2QoS::adapt_offer_to_recorded_offers``): the recorded profile with the default
     history if all recorded publishers agree on the policies that matter for matching,
-    otherwise rosbag2's default (reliable, volatile, KEEP_LAST(10))."""
+    otherwise rosbag2's default (reliable, volatile, KEEP_LAST(10)).
+    """
     if offers and all(_compatible_part(q) == _compatible_part(offers[0]) for q in offers):
         profile = profile_from_qos(offers[0])
         profile.history = HistoryPolicy.KEEP_LAST

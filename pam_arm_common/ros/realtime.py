@@ -1,12 +1,14 @@
 """Realtime scheduling of a node's threads: SCHED_FIFO priority, the threads of the process, and
-a garbage collector that keeps out of the 1 kHz path."""
+a garbage collector that keeps out of the 1 kHz path.
+"""
 
 from __future__ import annotations
 
 import gc
 import os
 import threading
-from typing import Any, Callable, Iterable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 from rclpy.node import Node
 
@@ -70,6 +72,7 @@ def realtime_priority(node: Node, priority: int, what: str,
 def settle_garbage_collector() -> None:
     """Collect once and freeze what exists: the cyclic collector then no longer walks the
     hundred thousand objects of rclpy, numpy and the rest on the 1 kHz path, a pause that
-    otherwise makes a realtime step late now and then."""
+    otherwise makes a realtime step late now and then.
+    """
     gc.collect()
     gc.freeze()

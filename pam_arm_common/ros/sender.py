@@ -24,7 +24,8 @@ __all__ = ["SenderSubscription"]
 
 class SenderSubscription:
     """A subscription of ``topic`` that ``node`` polls: :meth:`take` gives each waiting
-    message serialized, with the gid of its publisher. :meth:`destroy` it before the node."""
+    message serialized, with the gid of its publisher. :meth:`destroy` it before the node.
+    """
 
     def __init__(self, node: Node, msg_type, topic: str, qos: QoSProfile) -> None:
         self._subscription: UnservedSubscription | None = UnservedSubscription(
@@ -38,7 +39,8 @@ class SenderSubscription:
 
     def take(self) -> tuple[bytes, bytes] | None:
         """The next message waiting (serialized) and its publisher's gid (16 bytes, as
-        ``TopicEndpointInfo.endpoint_gid``), or None when none waits."""
+        ``TopicEndpointInfo.endpoint_gid``), or None when none waits.
+        """
         if self._subscription is None:
             raise RuntimeError(f"the subscription of {self.topic_name} was destroyed")
         return self._taker.take()

@@ -5,8 +5,8 @@ parameters) and mcap's own count of what a cut-off file holds, handed to tests a
 from __future__ import annotations
 
 import struct
-from types import SimpleNamespace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest

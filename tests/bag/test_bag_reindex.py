@@ -12,7 +12,6 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 
 from pam_arm_bag import BagReader, reindex
 
-
 # --- recovery -------------------------------------------------------------------------------
 
 

@@ -15,7 +15,6 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from pam_arm_bag import BagExistsError, BagReader, BagWriter
 from pam_arm_common.msgdefs import message_definition, share_directories, type_hash
 
-
 # --- definitions and hashes ---------------------------------------------------------------
 
 

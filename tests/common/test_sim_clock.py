@@ -7,8 +7,8 @@ from rclpy.clock import JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock
 from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
 
 from pam_arm_common import wire
 from pam_arm_common.ros.clocks import SimClock
@@ -60,8 +60,8 @@ def test_the_reference_takes_clock_once(context):
 
 def test_polled_the_clock_is_taken_when_asked_and_no_executor_serves_it(context, executor,
                                                                         spin_until):
-    from pam_arm_control.node import ControllerNode
     from pam_arm_common.ros.qos import LOOP_QOS
+    from pam_arm_control.node import ControllerNode
 
     node = ControllerNode(context=context)
     plant = Node("clock_source", context=context)

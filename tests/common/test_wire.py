@@ -14,6 +14,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from pam_arm_common import wire
 from pam_arm_common.names import STATE_FIELDS
 
+
 @pytest.fixture
 def rng():
     """Seeded per test: a test's values do not depend on which tests ran before it."""

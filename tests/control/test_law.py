@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from pam_arm_analysis.loop.simulate import Scenario, simulate
-from pam_arm_control.controller import SlidingModeController
 from pam_arm_control.conditions import sta_conditions
+from pam_arm_control.controller import SlidingModeController
 from pam_arm_control.law import ControllerConfig, Csmc, SuperTwisting, make_law
 from pam_arm_control.nonlinearities import sign
 from pam_arm_reference.trajectories import Sines

@@ -19,7 +19,8 @@ from pam_arm import graph
 from pam_arm_common.names import CONTROLLER_NODE, PLANT_NODE, REFERENCE_NODE
 from pam_arm_common.ros.process import StartupError
 from pam_arm_common.schema import specs
-from pam_arm_control.node import ControllerNode, main as controller_main
+from pam_arm_control.node import ControllerNode
+from pam_arm_control.node import main as controller_main
 from pam_arm_reference.node import ReferenceNode
 from pam_arm_sim.node import PlantNode
 

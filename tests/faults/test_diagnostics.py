@@ -48,8 +48,9 @@ def test_a_finished_lockstep_run_is_ok_and_every_node_says_so(context, executor,
 
 
 def test_the_paper_sta_warns_that_eq30_fails(context):
-    from pam_arm_control.node import ControllerNode
     from rclpy.parameter import Parameter
+
+    from pam_arm_control.node import ControllerNode
 
     controller = ControllerNode(context=context, parameter_overrides=[Parameter("law", value="sta")])
     try:

@@ -25,7 +25,8 @@ LOST = 0.05
 
 def tracking_window(run: Run, profile: str) -> np.ndarray:
     """The samples over which tracking is measured: t ≥ SETTLE on the sines, the last
-    SETTLE seconds of each level on the steps (how well a level is held once reached)."""
+    SETTLE seconds of each level on the steps (how well a level is held once reached).
+    """
     t = np.asarray(run.t)
     if profile == "sines":
         return t >= SETTLE

@@ -24,7 +24,7 @@ from pam_arm_analysis.report import ReportError, measure, report
 from pam_arm_analysis.report.figures import draw
 from pam_arm_analysis.report.measures import METRICS, scored, settle_time
 from pam_arm_bag import BagReader, BagWriter
-from pam_arm_common.names import (CONTROLLER_STATE, DELTA_P, JOINT_STATES, RECORDER_NODE, REFERENCE)
+from pam_arm_common.names import CONTROLLER_STATE, DELTA_P, JOINT_STATES, RECORDER_NODE, REFERENCE
 from pam_arm_common.ros.process import run
 
 BAGS = Path(__file__).resolve().parents[3] / "bags"
@@ -219,10 +219,10 @@ def _damaged(tmp_path):
 
 def _foreign(tmp_path):
     """A bag with joint_states of another arm (joint ``shoulder``), references and commands."""
+    from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
     from trajectory_msgs.msg import JointTrajectory
-    from rclpy.serialization import serialize_message
 
     bag = tmp_path / "foreign"
     with BagWriter(bag) as writer:

@@ -1,5 +1,6 @@
 """The figure of the delay study: error and chattering against the delay, and the sines at
-the table's longest delay. No ROS here."""
+the table's longest delay. No ROS here.
+"""
 
 from __future__ import annotations
 
@@ -74,7 +75,8 @@ def _trace_panels(c, dpl, st: Result) -> None:
 
 def draw(st: Result) -> Figure:
     """The delay figure: error (top left) and chattering (top right) against the delay, and
-    the sines at the longest delay of the table (bottom)."""
+    the sines at the longest delay of the table (bottom).
+    """
     fig = Figure(figsize=(13.0, 8.0), dpi=100, layout="constrained")
     ax = fig.subplots(2, 2)
     fig.suptitle("A transport delay on ΔP: CSMC vs STA (sines unless said)", fontsize=13)

@@ -203,7 +203,8 @@ def _boundary(runs: _Runs, law: str, threshold: float, limit_ms: int,
               coarse_ms: int) -> int | None:
     """The smallest delay [ms] at which ``law`` loses the sines: every ``coarse_ms`` up to
     ``limit_ms``, then every 1 ms inside the first interval that fails (no bisection: the
-    error need not grow monotonically with the delay). None if none up to ``limit_ms``."""
+    error need not grow monotonically with the delay). None if none up to ``limit_ms``.
+    """
     last_ok = 0
     for d in range(coarse_ms, limit_ms + 1, coarse_ms):
         if runs.point(law, "sines", d).lost(threshold):

@@ -1,10 +1,11 @@
 """The report's section on a transport delay of ΔP, as Markdown made from the study's numbers.
-No ROS here."""
+No ROS here.
+"""
 
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 from pam_arm_analysis.formatting import LABEL, fmt, table
 from pam_arm_analysis.loop.metrics import SETTLE
@@ -30,7 +31,8 @@ def boundary_sentence(st: Result, law: str) -> str:
 
 def _trend(st: Result, law: str) -> str:
     """How the sines' error and chattering of ``law`` change from the shortest to the
-    longest delay of the table, in numbers."""
+    longest delay of the table, in numbers.
+    """
     lo, hi = min(st.delays_ms), max(st.delays_ms)
     a, b = st.point(law, "sines", lo), st.point(law, "sines", hi)
     return (f"{LABEL[law]} from {lo} to {hi} ms: RMS e {fmt(a.rms_error * 1e3)} → "
@@ -65,7 +67,8 @@ def _tables(st: Result) -> list[str]:
 
 def markdown(st: Result, pictures: Sequence[str] = ()) -> list[str]:
     """The report's section on the delay, as lines of Markdown; ``pictures``: the figure
-    files that :func:`~pam_arm_analysis.paper.studies.delay.figures.figures` wrote."""
+    files that :func:`~pam_arm_analysis.paper.studies.delay.figures.figures` wrote.
+    """
     lines = [
         "## A transport delay on the ΔP link",
         "",

@@ -1,5 +1,6 @@
 """The figures of the rig study: the feasible workspace, every law on every rig level, and
-saturation, windup and recovery on the feasible steps. No ROS here."""
+saturation, windup and recovery on the feasible steps. No ROS here.
+"""
 
 from __future__ import annotations
 

@@ -70,7 +70,8 @@ def law_variants(limit: float) -> dict[str, dict]:
     ``limit`` [kPa] (0 = none). The conditioned laws are told that limit (their integral, and
     the ASTA's gain, stop winding up while the command saturates), the unconditioned ones
     not; without a limit they are the same, so the conditioned ones are left out. The CSMC
-    has no integral: told the limit, it only clips what the valves would clip anyway."""
+    has no integral: told the limit, it only clips what the valves would clip anyway.
+    """
     variants = {
         "CSMC": {"law": "csmc"},
         "CSMC, boundary layer": {"law": "csmc", "csmc.boundary_layer": BOUNDARY_LAYER},
@@ -104,7 +105,8 @@ class Score:
 
 def score(run: Run, profile: str, limit: float, b: float) -> Score:
     """The :class:`Score` of a run of ``profile`` on valves that stop at ``limit`` [kPa]; b
-    the controller's input gain (z/b is in kPa)."""
+    the controller's input gain (z/b is in kPa).
+    """
     t = np.asarray(run.t)
     e = np.asarray(run.q) - np.asarray(run.q_d)
     dp = np.asarray(run.delta_p)
@@ -122,7 +124,8 @@ def score(run: Run, profile: str, limit: float, b: float) -> Score:
 
 def _recovery(t: np.ndarray, e: np.ndarray, sat: np.ndarray) -> float:
     """The worst time from the end of a saturated stretch until |e| ≤ E_TOLERANCE (inf if
-    never); NaN if no stretch ends before the run does."""
+    never); NaN if no stretch ends before the run does.
+    """
     dt = float(t[1] - t[0])
     gap = max(1, round(MERGE / dt))
     index = np.flatnonzero(sat)
@@ -178,7 +181,8 @@ def _run_item(item: tuple):
 
 def run_case(case: Case, factors: np.ndarray | None = None, keep: bool = False):
     """Simulate ``case`` (with the δ scale ``factors`` of a Monte Carlo draw) and score it;
-    returns (case, score, the Run if ``keep`` else None)."""
+    returns (case, score, the Run if ``keep`` else None).
+    """
     sc = case.scenario()
     on_step = None
     if factors is not None:
@@ -255,7 +259,8 @@ def run(levels=tuple(RIG_LEVELS), draws: int = MONTE_CARLO_DRAWS, seed: int = 0,
     (δ from ``seed``, noise seed = the draw's index), on ``workers`` processes of the sweep's
     :class:`~pam_arm_analysis.sweeps.engine.Engine` (default: the CPU count); every run
     ``duration`` seconds long if given (tests), else its scenario's; the laws of
-    :func:`law_variants` named in ``laws`` (default: all)."""
+    :func:`law_variants` named in ``laws`` (default: all).
+    """
     import time
 
     progress = progress or quiet

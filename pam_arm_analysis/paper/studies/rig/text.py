@@ -9,8 +9,8 @@ changes the text with it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -211,7 +211,8 @@ def _verdict(st: Result) -> list[str]:
 
 def markdown(st: Result, pictures: Sequence[str] = ()) -> list[str]:
     """The report's rig section, as lines of Markdown; ``pictures``: the figure files that
-    :func:`~pam_arm_analysis.paper.studies.rig.figures.figures` wrote."""
+    :func:`~pam_arm_analysis.paper.studies.rig.figures.figures` wrote.
+    """
     def sensing(name: str) -> dict:  # the limit the controller is told is the law's (below)
         return {k: v for k, v in RIG_CONTROLLER[name].items() if k != "delta_p_limit"}
 

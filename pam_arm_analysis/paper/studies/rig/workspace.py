@@ -76,7 +76,8 @@ def _bisect(g, outside: float, inside: float, tol: float = 1e-12) -> float:
 def feasible_scenario(profile: str, law: str = "csmc") -> Scenario:
     """A scenario that stays inside the 400 kPa band: the arm starts at rest at π/2 (the
     paper's q0 = 1 rad needs 530 kPa just to be held), the sines of eq. 32 with amplitude
-    :data:`FEASIBLE_AMPLITUDE`, or steps between :data:`FEASIBLE_STEPS`."""
+    :data:`FEASIBLE_AMPLITUDE`, or steps between :data:`FEASIBLE_STEPS`.
+    """
     paper = Scenario.paper(law, profile)
     plant = replace(paper.plant, initial_position=math.pi / 2)
     if profile == "sines":

@@ -1,6 +1,7 @@
 """The figures of the robustness maps: per map, the median and the worst draw of each cell,
 a panel per law, with the edge of the cells that track and eq. 30 where it applies. No ROS
-here."""
+here.
+"""
 
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ __all__ = ["draw", "figures"]
 def _position(values, v) -> np.ndarray:
     """Where the values ``v`` fall on a map's axis of positive ``values`` in the map's
     coordinates (cell i at i, log-spaced between cells and on half a cell beyond each end);
-    NaN off the map."""
+    NaN off the map.
+    """
     logs, v = np.log(np.asarray(values, float)), np.asarray(v, float)
     with np.errstate(divide="ignore", invalid="ignore"):
         lv = np.log(v)
@@ -73,7 +75,8 @@ def _norm(rm: Result, d: Definition) -> LogNorm:
 def draw(rm: Result, name: str) -> Figure:
     """The figure of map ``name``: the median (top) and the worst draw (bottom) of each cell,
     CSMC on the left, STA on the right, RMS e in mrad; white edges around the cells that
-    track."""
+    track.
+    """
     d = rm.definition(name)
     laws = list(rm.maps[name])
     fig = Figure(figsize=(13.0 if len(laws) > 1 else 8.0, 8.8), dpi=100, layout="constrained")
@@ -104,7 +107,8 @@ def draw(rm: Result, name: str) -> Figure:
 
 def figures(rm: Result, folder: Path) -> list[str]:
     """Write each map's :func:`draw` as its :attr:`Definition.picture` into ``folder``; their
-    file names, in the maps' order."""
+    file names, in the maps' order.
+    """
     for d in rm.definitions:
         draw(rm, d.name).savefig(Path(folder) / d.picture, dpi=100)
     return [d.picture for d in rm.definitions]

@@ -1,11 +1,12 @@
 """The report's section on the robustness maps, as Markdown made from their cells (every
 count, range and comparison is computed here from the study's
 :class:`~pam_arm_analysis.paper.studies.robustness.study.Result`, so other data give another
-text). No ROS here."""
+text). No ROS here.
+"""
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -199,7 +200,8 @@ def _findings(rm: Result, d: Definition) -> list[str]:
 def markdown(rm: Result, pictures: Sequence[str] = ()) -> list[str]:
     """The report's section on the maps, as lines of Markdown; ``pictures``: the figure files
     that :func:`~pam_arm_analysis.paper.studies.robustness.figures.figures` wrote (a map whose
-    file is not among them is shown without its figure)."""
+    file is not among them is shown without its figure).
+    """
     runs = sum(int(m.runs.sum()) for maps in rm.maps.values() for m in maps.values())
     lines = [
         "## Robustness maps",

@@ -15,11 +15,11 @@ from matplotlib.image import imread
 from pam_arm import graph
 from pam_arm_analysis.formatting import fmt
 from pam_arm_analysis.loop import metrics
+from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS
+from pam_arm_analysis.loop.simulate import simulate
 from pam_arm_analysis.paper import report, sections
 from pam_arm_analysis.paper.studies.delay import figures as delay_figures
 from pam_arm_analysis.paper.studies.delay import study as delay_study
-from pam_arm_analysis.loop.scenarios import PAPER_SCENARIOS
-from pam_arm_analysis.loop.simulate import simulate
 from pam_arm_sim.model import preset
 from pam_arm_sim.plant import Plant
 

@@ -13,7 +13,6 @@ import pytest
 from pam_arm_analysis.formatting import fmt
 from pam_arm_analysis.loop.simulate import Run, draw_factors, simulate
 from pam_arm_analysis.paper import report, sections
-
 from pam_arm_analysis.paper.studies.rig import figures as rig_figures
 from pam_arm_analysis.paper.studies.rig import study as rig_study
 from pam_arm_analysis.paper.studies.rig import text as rig_text

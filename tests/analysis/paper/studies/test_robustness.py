@@ -14,15 +14,13 @@ import pytest
 pytest.importorskip("pyarrow")
 
 from pam_arm_analysis.loop import metrics  # noqa: E402
-
+from pam_arm_analysis.loop.scenarios import Scenario  # noqa: E402
+from pam_arm_analysis.loop.simulate import simulate  # noqa: E402
 from pam_arm_analysis.paper import report, sections  # noqa: E402
-
 from pam_arm_analysis.paper.studies.robustness import figures as robustness_figures  # noqa: E402
 from pam_arm_analysis.paper.studies.robustness import study as robustness  # noqa: E402
 from pam_arm_analysis.paper.studies.robustness import text as robustness_text  # noqa: E402
 from pam_arm_analysis.paper.studies.robustness.study import MAPS, SPREAD  # noqa: E402
-from pam_arm_analysis.loop.scenarios import Scenario  # noqa: E402
-from pam_arm_analysis.loop.simulate import simulate  # noqa: E402
 from pam_arm_analysis.sweeps.sweep_spec import run_generator  # noqa: E402
 from pam_arm_sim.model import Model, preset  # noqa: E402
 
