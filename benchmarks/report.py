@@ -34,7 +34,7 @@ from pam_arm import graph  # noqa: E402
 from pam_arm_analysis.loop.runs import read_run  # noqa: E402
 from pam_arm_analysis.loop.scenarios import Scenario  # noqa: E402
 from pam_arm_analysis.report import report  # noqa: E402
-from pam_arm_bag.chunks import records  # noqa: E402
+from pam_arm_bag.mcap_files import records  # noqa: E402
 from pam_arm_common.ros.process import run  # noqa: E402
 
 

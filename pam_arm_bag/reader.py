@@ -23,7 +23,6 @@ import yaml
 from mcap.reader import make_reader
 from mcap.records import Message
 
-from pam_arm_bag.chunks import LOST_RECORD, Damaged, damaged_chunks, file_messages
 from pam_arm_bag.errors import (
     BagNotFoundError,
     CorruptBagError,
@@ -31,7 +30,16 @@ from pam_arm_bag.errors import (
     NotMcapError,
     one_line,
 )
-from pam_arm_bag.mcap_files import McapFile, complete_records, read_mcap, split_files
+from pam_arm_bag.mcap_files import (
+    LOST_RECORD,
+    Damaged,
+    McapFile,
+    complete_records,
+    damaged_chunks,
+    file_messages,
+    read_mcap,
+    split_files,
+)
 from pam_arm_bag.metadata import ROSBAG2_RECORD, TopicInfo, qos_from_yaml
 from pam_arm_bag.parameters import PARAMETERS_RECORD, ParameterSnapshot, snapshot_from_record
 

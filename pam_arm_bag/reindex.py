@@ -4,7 +4,8 @@ No ROS here.
 A killed recorder leaves an MCAP file with no summary, no footer and no ``metadata.yaml``;
 a flipped bit on a disk leaves a chunk whose CRC fails. :func:`reindex` rebuilds a readable
 bag from every complete, valid chunk, keeping the damaged file, and writes the log times the
-bad chunks held into the bag (:data:`pam_arm_bag.chunks.LOST_RECORD`), where the reader and ``bag info`` say them.
+bad chunks held into the bag (:data:`pam_arm_bag.mcap_files.LOST_RECORD`), where the reader
+and ``bag info`` say them.
 """
 
 from __future__ import annotations
@@ -16,10 +17,12 @@ from pathlib import Path
 
 from mcap.records import Channel, Message, Metadata, Schema
 
-from pam_arm_bag.chunks import LOST_RECORD, Damaged, damaged_chunks
 from pam_arm_bag.errors import BagExistsError, BagNotFoundError, EmptyBagError
 from pam_arm_bag.mcap_files import (
+    LOST_RECORD,
+    Damaged,
     complete_records,
+    damaged_chunks,
     finish_mcap,
     read_mcap,
     split_files,
@@ -42,7 +45,7 @@ class ReindexResult:
     chunks: int  #: complete chunks recovered from damaged files
     discarded_bytes: int  #: bytes at the end of damaged files that held nothing complete
     metadata_written: bool = True  #: False for a bare .mcap beside other files
-    lost: tuple = ()  #: the damaged chunks passed over (:class:`pam_arm_bag.chunks.Damaged`)
+    lost: tuple = ()  #: the damaged chunks passed over (:class:`pam_arm_bag.mcap_files.Damaged`)
 
     def __str__(self) -> str:
         if not self.rebuilt:

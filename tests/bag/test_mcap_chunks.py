@@ -11,8 +11,7 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 
 from pam_arm_bag import BagReader, BagWriter, CorruptBagError
-from pam_arm_bag.chunks import file_messages
-from pam_arm_bag.mcap_files import complete_records
+from pam_arm_bag.mcap_files import complete_records, file_messages
 
 SAMPLE = Path(__file__).resolve().parents[2] / "bags" / "sample"
 
