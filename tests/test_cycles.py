@@ -9,7 +9,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKED = ("pam_arm_common", "pam_arm_sim", "pam_arm_control", "pam_arm_reference",
-           "pam_arm_bag")
+           "pam_arm_bag", "pam_arm_live", "pam_arm_analysis", "pam_arm")
 
 
 def module_name(path: Path, root: Path) -> str:
