@@ -13,7 +13,14 @@ import json
 import math
 from pathlib import Path
 
-from pam_arm.node_parameters import UsageError, check_names, check_nodes, node_values
+from pam_arm.node_parameters import (
+    UsageError,
+    check_names,
+    check_namespace,
+    check_nodes,
+    node_values,
+    warn_unknown_sections,
+)
 from pam_arm_common.names import (
     BRIDGE_NODE,
     CONTROLLER_NODE,
@@ -51,7 +58,6 @@ def _graph_nodes(args) -> list[str]:
 
 def _checked_run_parameters(args) -> dict[str, dict]:
     """:func:`_run_parameters`, every node and parameter named checked against the graph."""
-    from pam_arm.node_parameters import check_namespace, warn_unknown_sections
     from pam_arm_analysis.loop.runs import NODE_CONFIGS
     from pam_arm_live.config import BridgeConfig
 
