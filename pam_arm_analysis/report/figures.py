@@ -96,8 +96,8 @@ def _delta_p(runs) -> Figure:
         ax.plot(*envelope(run.t, run.delta_p), f"C{i}", lw=0.8, label=f"{m.name} commanded")
         if run.acting is not None:
             ax.plot(*envelope(run.t, run.acting), f"C{i}--", lw=0.8, label=f"{m.name} applied")
-    for level in (P0, -P0):
-        ax.axhline(level, color="0.5", lw=0.8, ls=":")
+    for level, label in ((P0, f"±P0 = {P0:g} kPa"), (-P0, None)):
+        ax.axhline(level, color="0.5", lw=0.8, ls=":", label=label)
     ax.legend(loc="best", fontsize=9)
     return fig
 
