@@ -26,8 +26,9 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
+# Every benchmark once; what each prints goes to docs/speed.md with the commit and the load.
 bench: $(STAMP)
-	for b in offline graph recorder bridge sweep; do $(BIN)/python benchmarks/$$b.py || exit 1; done
+	$(BIN)/python benchmarks/table.py
 
 soak: $(STAMP)
 	$(BIN)/python benchmarks/soak.py
