@@ -145,7 +145,8 @@ def bare_in_process(steps: int) -> float:
 def _bare_peers():
     """(context, executor) in this process, with the bare reference and controller running
     in processes of their own until the block ends."""
-    procs = [subprocess.Popen([sys.executable, "-c", BARE, role]) for role in ("reference", "controller")]
+    procs = [subprocess.Popen([sys.executable, "-c", BARE, role])
+             for role in ("reference", "controller")]
     try:
         ctx = rclpy.Context()
         rclpy.init(context=ctx)
@@ -234,7 +235,8 @@ def realtime(seconds: float) -> dict:
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     plant_params = {"mode": "realtime", "duration": seconds}
-    plant = TimedPlant(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in plant_params.items()])
+    plant = TimedPlant(context=ctx, parameter_overrides=[Parameter(k, value=v)
+                                                         for k, v in plant_params.items()])
     ex = EventsExecutor(context=ctx)
     ex.add_node(plant)
     others = graph.build(ctx, {"pam_arm_controller": {"law": "sta"}})[:-1]
@@ -249,7 +251,8 @@ def realtime(seconds: float) -> dict:
     wall = time.monotonic() - t0
     lat = np.array(plant.latency) / 1e6
     late = np.array(plant.lateness) / 1e6
-    out = {"rate": plant.plant.k / wall, "late": float(np.mean(late > 1.0)) if len(late) else float("nan"),
+    out = {"rate": plant.plant.k / wall,
+           "late": float(np.mean(late > 1.0)) if len(late) else float("nan"),
            "skipped": plant.pacer.skipped, "answered": len(lat),
            "p50": np.percentile(lat, 50), "p99": np.percentile(lat, 99), "max": lat.max()}
     for n in [plant, *others]:
@@ -303,7 +306,8 @@ def same_io(seconds: float, repeats: int, priorities: list[int]) -> None:
     pairs: dict[tuple[int, str, str], list[tuple[float, float]]] = {}
     for _ in range(repeats):
         for priority in priorities:
-            bare, ours = sameio.run("bare", seconds, priority), sameio.run("pam-arm", seconds, priority)
+            bare = sameio.run("bare", seconds, priority)
+            ours = sameio.run("pam-arm", seconds, priority)
             rows = [(f"CPU per step {role} [ms]", bare["cpu"][role], ours["cpu"][role], "<= 1.3x")
                     for role in sameio.ROLES]
             rows += [("late > 1 ms at the probe", bare["late"], ours["late"], "<= 1.5x"),
@@ -325,8 +329,10 @@ def same_io(seconds: float, repeats: int, priorities: list[int]) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--lockstep-seconds", type=float, default=10.0, help="sim time per lockstep run")
-    ap.add_argument("--realtime-seconds", type=float, default=20.0, help="length of each realtime run")
+    ap.add_argument("--lockstep-seconds", type=float, default=10.0,
+                    help="sim time per lockstep run")
+    ap.add_argument("--realtime-seconds", type=float, default=20.0,
+                    help="length of each realtime run")
     ap.add_argument("--repeats", type=int, default=2, help="bare/pam-arm pairs per priority")
     ap.add_argument("--priorities", type=int, nargs="+", default=[50],
                     help="realtime_priority values to alternate (0 = normal priority)")
@@ -346,13 +352,17 @@ def main() -> None:
         one_st = lockstep_in_process(args.lockstep_seconds, SingleThreadedExecutor)
         three_bare = bare_processes(steps)
         three = lockstep_processes(args.lockstep_seconds)
-        print(f"  one process, EventsExecutor           {one_ev:8.0f}    {one_bare:8.0f}     >= 10000")
+        print(f"  one process, EventsExecutor           {one_ev:8.0f}    "
+              f"{one_bare:8.0f}     >= 10000")
         print(f"  one process, SingleThreadedExecutor   {one_st:8.0f}")
-        print(f"  three processes, EventsExecutor       {three:8.0f}    {three_bare:8.0f}     >= 3000")
+        print(f"  three processes, EventsExecutor       {three:8.0f}    "
+              f"{three_bare:8.0f}     >= 3000")
         print()
-        print("realtime, 1 kHz, one process    rate [Hz]  late>1ms  skipped   latency p50 / p99 / max [ms]")
+        print("realtime, 1 kHz, one process    rate [Hz]  late>1ms  skipped   "
+              "latency p50 / p99 / max [ms]")
         r = realtime(args.realtime_seconds)
-        print(f"  {'the graph':16s}            {r['rate']:8.2f}   {r['late']:7.2%}  {r['skipped']:6d}    "
+        print(f"  {'the graph':16s}            {r['rate']:8.2f}   {r['late']:7.2%}  "
+              f"{r['skipped']:6d}    "
               f"{r['p50']:.3f} / {r['p99']:.3f} / {r['max']:.3f}   (target p99 <= 0.5; "
               "rate within 0.1 %, late <= 0.5 %)")
         print()

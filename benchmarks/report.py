@@ -85,8 +85,8 @@ def main() -> int:
                 "floor: read + decompress (1 bag)": floor,
                 "mcap library iteration (1 bag)": library_iteration(bags[0]),
                 "read_run (1 bag)": timed(lambda: read_run(bags[0])),
-                "report, 1 bag": timed(lambda: report(bags[:1], folder / f"one{i}")),
-                "report, 2 bags": timed(lambda: report(bags, folder / f"two{i}")),
+                "report, 1 bag": timed(lambda i=i: report(bags[:1], folder / f"one{i}")),
+                "report, 2 bags": timed(lambda i=i: report(bags, folder / f"two{i}")),
             }
             for name, seconds in figures.items():
                 rows.setdefault(name, []).append(seconds)

@@ -16,8 +16,9 @@ SCHED_FIFO as pam-arm's do, so that the ratios measure the nodes' code, not the 
 A probe in the calling process subscribes ``joint_states``, ``delta_p`` and
 ``controller_state`` and takes the middleware's receive time of each: the share of states
 received more than 1 ms after their deadline (the grid: the earliest arrival less its
-stamp in the second that follows), and ΔP after state (the ``delta_p`` answering a state, paired with it through the
-``controller_state`` published with it, against the state's arrival). CPU per step: each
+stamp in the second that follows), and ΔP after state (the ``delta_p`` answering a state,
+paired with it through the ``controller_state`` published with it, against the state's
+arrival). CPU per step: each
 process's utime + stime (``/proc/<pid>/stat``) over the middle of the run, per state.
 
     python benchmarks/sameio.py plant|reference|controller SECONDS PRIORITY   # a bare twin

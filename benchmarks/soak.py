@@ -245,7 +245,7 @@ def main() -> int:
             if total != last:
                 quiet_since, last = time.monotonic(), total
     finally:
-        for name, pr in procs.items():
+        for pr in procs.values():
             if pr.poll() is None:
                 pr.send_signal(signal.SIGINT)
         for pr in procs.values():

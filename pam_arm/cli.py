@@ -246,11 +246,12 @@ def _tune_parser(sub) -> None:
 
 #: The subcommands, in the order of ``pam-arm --help``.
 SUBCOMMANDS = (_run_parser, _status_parser, _param_parser, _lifecycle_parser, _simulate_parser,
-               _demo_parser, report_parser, paper_parser, _params_parser, _bag_parser, _replay_parser,
-               _sweep_parser, _tune_parser)
+               _demo_parser, report_parser, paper_parser, _params_parser, _bag_parser,
+               _replay_parser, _sweep_parser, _tune_parser)
 
 
 def parser() -> argparse.ArgumentParser:
+    """The ``pam-arm`` command line: one subcommand for each of :data:`SUBCOMMANDS`."""
     top = Parser(prog="pam-arm", description=__doc__,
                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = top.add_subparsers(dest="command", required=True)
@@ -269,6 +270,7 @@ def _mistake(exc: BaseException) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``pam-arm``; a mistake in what was typed is one ``error:`` line and exit code 2."""
     args = parser().parse_args(argv)
     try:
         return args.func(args)

@@ -68,6 +68,7 @@ def _checked_run_parameters(args) -> dict[str, dict]:
 
 
 def cmd_run(args) -> int:
+    """``pam-arm run``: the loop's nodes, in this process or one process each."""
     params = _checked_run_parameters(args)
     from pam_arm import graph
 
@@ -86,12 +87,14 @@ def cmd_run(args) -> int:
 
 
 def cmd_param(args) -> int:
+    """``pam-arm param``: get, set or list a running node's parameters."""
     from pam_arm.param_client import param_command
 
     return param_command(args.action, args.node, args.name, args.value, args.timeout)
 
 
 def cmd_lifecycle(args) -> int:
+    """``pam-arm lifecycle``: a managed node's state and transitions."""
     from pam_arm.lifecycle_client import lifecycle_command
 
     return lifecycle_command(args.action, args.node, args.transition, args.timeout)
@@ -131,6 +134,7 @@ def _offline_scenario(args):
 
 
 def cmd_simulate(args) -> int:
+    """``pam-arm simulate``: one offline closed loop, its metrics printed as JSON."""
     from pam_arm_analysis.loop import metrics
     from pam_arm_analysis.loop.simulate import simulate
 
@@ -144,18 +148,21 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_demo(args) -> int:
+    """``pam-arm demo``: the demo's runs recorded into ``--output``."""
     from pam_arm.demo import demo
 
     return demo(Path(args.output), processes=args.processes)
 
 
 def cmd_status(args) -> int:
+    """``pam-arm status``: the nodes' ``/diagnostics``, heard for ``--listen`` seconds."""
     from pam_arm.status import status_command
 
     return status_command(args.listen)
 
 
 def cmd_params(args) -> int:
+    """``pam-arm params``: the path of a scenario's parameters file, or of them all."""
     from pam_arm import scenario_files
 
     if args.name is None:
@@ -169,6 +176,7 @@ def cmd_params(args) -> int:
 
 
 def cmd_bag(args) -> int:
+    """``pam-arm bag info|reindex``: a bag's summary (exit 1 if damaged), or its repair."""
     from pam_arm_bag import BagReader, info, reindex
 
     if args.action == "info":
@@ -181,6 +189,7 @@ def cmd_bag(args) -> int:
 
 
 def cmd_replay(args) -> int:
+    """``pam-arm replay``: a bag played back on its topics, or served to Foxglove (``--live``)."""
     if args.live:  # no graph: a Foxglove server with a playback bar
         from pam_arm_live.replay import main as serve
 

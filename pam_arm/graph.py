@@ -91,9 +91,11 @@ def build(context: rclpy.Context, parameters: dict[str, dict], namespace: str | 
             from pam_arm_live.bridge import BridgeNode
             nodes.append(BridgeNode(parameter_overrides=_overrides(
                 parameters.get(BRIDGE_NODE, {})), **kw))
-        classes = {REFERENCE_NODE: ReferenceNode, CONTROLLER_NODE: ControllerNode, PLANT_NODE: PlantNode}
+        classes = {REFERENCE_NODE: ReferenceNode, CONTROLLER_NODE: ControllerNode,
+                   PLANT_NODE: PlantNode}
         for name in LOOP_NODES:
-            nodes.append(classes[name](parameter_overrides=_overrides(parameters.get(name, {})), **kw))
+            overrides = _overrides(parameters.get(name, {}))
+            nodes.append(classes[name](parameter_overrides=overrides, **kw))
     except BaseException:
         # One refused its parameters: the ones made before it go too (the recorder closes
         # its bag, empty but readable).
@@ -108,7 +110,8 @@ def _namespace_arguments(namespace: str | None) -> list[str] | None:
     """A second arm gets its own sim time: /clock is absolute, so it is remapped too."""
     if not namespace:
         return None
-    return ["--ros-args", "-r", f"__ns:={namespace}", "-r", f"/clock:={namespace.rstrip('/')}/clock"]
+    return ["--ros-args", "-r", f"__ns:={namespace}",
+            "-r", f"/clock:={namespace.rstrip('/')}/clock"]
 
 
 def ros_arguments(values: dict) -> list[str]:

@@ -1,6 +1,8 @@
 """``pam-arm lifecycle``: a managed node's state over the standard ``lifecycle_msgs`` services
 (``<node>/get_state``, ``<node>/get_available_transitions``, ``<node>/change_state``), as
-``ros2 lifecycle get|list|set`` uses them, so it works on any managed ROS 2 node::
+``ros2 lifecycle get|list|set`` uses them, so it works on any managed ROS 2 node.
+
+For example::
 
     pam-arm lifecycle get pam_arm_controller             active
     pam-arm lifecycle list pam_arm_controller            deactivate (active → inactive) ...

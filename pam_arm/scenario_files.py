@@ -5,8 +5,8 @@ Each file has a section per node (``pam_arm_sim``, ``pam_arm_reference``,
 
     pam-arm-sim --ros-args --params-file $(pam-arm params csmc_steps)
 
-The files are generated from :data:`pam_arm_analysis.loop.scenarios.PAPER_SCENARIOS`, and a test keeps
-them equal to it.
+The files are generated from :data:`pam_arm_analysis.loop.scenarios.PAPER_SCENARIOS`, and a test
+keeps them equal to it.
 """
 
 from __future__ import annotations

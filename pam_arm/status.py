@@ -71,4 +71,5 @@ def render(statuses: dict) -> str:
 
 
 def status_command(listen: float = LISTEN) -> int:
+    """Print the ``/diagnostics`` heard for ``listen`` [s], worst first; returns the exit code."""
     return run(lambda context: [StatusNode(listen, context=context)])

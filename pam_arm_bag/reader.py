@@ -109,7 +109,7 @@ def _bag_files(path: Path, metadata_yaml: bool = True) -> tuple[list[Path], dict
             meta = (yaml.safe_load(yaml_path.read_text(encoding="utf-8")) or {}).get(
                 "rosbag2_bagfile_information")
         except (yaml.YAMLError, AttributeError, UnicodeDecodeError) as exc:
-            raise CorruptBagError(f"{yaml_path}: not rosbag2 metadata ({one_line(exc)})")
+            raise CorruptBagError(f"{yaml_path}: not rosbag2 metadata ({one_line(exc)})") from exc
         if not isinstance(meta, dict):
             raise CorruptBagError(f"{yaml_path}: no rosbag2_bagfile_information in it")
         storage = meta.get("storage_identifier")

@@ -4,7 +4,8 @@ No ROS here.
 A killed recorder leaves an MCAP file with no summary, no footer and no ``metadata.yaml``;
 a flipped bit on a disk leaves a chunk whose CRC fails. :func:`reindex` rebuilds a readable
 bag from every complete, valid chunk, keeping the damaged file, and writes the log times the
-bad chunks held into the bag (:data:`pam_arm_bag.chunks.LOST_RECORD`), where the reader and ``bag info`` say them.
+bad chunks held into the bag (:data:`pam_arm_bag.chunks.LOST_RECORD`), where the reader and
+``bag info`` say them.
 """
 
 from __future__ import annotations

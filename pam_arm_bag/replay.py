@@ -312,8 +312,8 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the replay (see the module docstring) on :func:`pam_arm_common.ros.process.run`, until the
-    bag is played or SIGINT / SIGTERM; returns the exit code.
+    """Run the replay (see the module docstring) on :func:`pam_arm_common.ros.process.run`,
+    until the bag is played or SIGINT / SIGTERM; returns the exit code.
     """
     argv = list(sys.argv[1:] if args is None else args)
     opts = parse_arguments(remove_ros_args(["pam-arm-replay", *argv])[1:])

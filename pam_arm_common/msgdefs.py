@@ -53,10 +53,10 @@ def _interface_file(package: str, name: str, suffix: str,
 
 
 def message_definition(type_name: str, shares: Sequence[Path] | None = None) -> tuple[str, str]:
-    """``(encoding, text)`` of the schema rosbag2 Jazzy writes for ``type_name``.
+    r"""``(encoding, text)`` of the schema rosbag2 Jazzy writes for ``type_name``.
 
     The ``.msg`` text of the type, then each dependency not yet written, depth first in
-    sorted order, after ``"\\n" + "=" * 80 + "\\nMSG: pkg/Type\\n"``; types with no ``.msg``
+    sorted order, after ``"\n" + "=" * 80 + "\nMSG: pkg/Type\n"``; types with no ``.msg``
     fall back to their ``.idl`` files (``ros2idl``, ``IDL:`` headers), as rosbag2 does.
     ``("unknown", "")`` when nothing is found (rosbag2 then records an empty definition).
     Service types (``/srv/``) are not handled.

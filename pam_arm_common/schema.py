@@ -208,7 +208,8 @@ def from_parameters(config_cls: type, values: dict[str, Any], base: Any = None) 
     by_name = {s.name: s for s in specs(config_cls)}
     unknown = sorted(set(values) - set(by_name))
     if unknown:
-        raise ValueError(f"unknown parameter(s) {', '.join(unknown)}: known are {', '.join(by_name)}")
+        raise ValueError(f"unknown parameter(s) {', '.join(unknown)}: "
+                         f"known are {', '.join(by_name)}")
     kwargs = dataclasses.asdict(base) if base is not None else {}
     for name, value in values.items():
         kwargs[by_name[name].field] = value

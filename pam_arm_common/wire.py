@@ -109,10 +109,11 @@ class Template:
         format is a struct code (``d`` float64, ``i`` int32, ``I`` uint32).
     """
 
-    def __init__(self, example: Any, slots: dict[str, tuple[Callable[[Any, Any], None], str]]) -> None:
+    def __init__(self, example: Any,
+                 slots: dict[str, tuple[Callable[[Any, Any], None], str]]) -> None:
         self.names = tuple(slots)
         offsets = []
-        for i, (name, (setter, fmt)) in enumerate(slots.items()):
+        for i, (name, (_setter, fmt)) in enumerate(slots.items()):
             offsets.append((name, fmt, self._locate(example, slots, name, i)))
         self._bytes = canonical_bytes(example)
         self._buffer = bytearray(self._bytes)
@@ -214,8 +215,8 @@ def joint_state(joint: str) -> Template:
 
     msg = JointState(name=[joint], position=[0.0], velocity=[0.0], effort=[0.0])
     return Template(msg, {"sec": (_stamp("sec"), "i"), "nanosec": (_stamp("nanosec"), "I"),
-                          "position": (_item("position"), "d"), "velocity": (_item("velocity"), "d"),
-                          "effort": (_item("effort"), "d")})
+                          "position": (_item("position"), "d"),
+                          "velocity": (_item("velocity"), "d"), "effort": (_item("effort"), "d")})
 
 
 def clock() -> Template:

@@ -58,11 +58,13 @@ class StaConditions:
         """One sentence: which condition holds and which fails."""
         parts = [
             f"W = {law.integral_gain:g} {'>' if self.W_ok else '<='} Φ/Γm = {self.W_min:.4f}",
-            f"λ² = {law.gain**2:.4f} {'>=' if self.lambda_ok else '<'} {self.lambda_squared_min:.4f} "
+            f"λ² = {law.gain**2:.4f} {'>=' if self.lambda_ok else '<'} "
+            f"{self.lambda_squared_min:.4f} "
             f"(λ ≥ {self.lambda_min:.4f})",
             f"ρ = {law.exponent:g} {'in' if self.rho_ok else 'outside'} (0, 0.5]",
         ]
-        verdict = "hold" if self.satisfied else "fail: convergence is not guaranteed (they are sufficient, not necessary)"
+        verdict = ("hold" if self.satisfied else
+                   "fail: convergence is not guaranteed (they are sufficient, not necessary)")
         return "eq. 30: " + "; ".join(parts) + f" — the sufficient conditions {verdict}"
 
 

@@ -337,8 +337,9 @@ class ControllerNode(ManagedNode):
         waited = time.monotonic() - self._waiting_since
         if waited > 1.0:
             self.get_logger().warn(
-                f"lockstep: the state at t = {seconds(self._inbox.pending[0][0]):g} s waits for its "
-                f"reference ({self.count_publishers(self._reference_sub.topic_name)} publisher(s))",
+                f"lockstep: the state at t = {seconds(self._inbox.pending[0][0]):g} s waits for "
+                f"its reference ({self.count_publishers(self._reference_sub.topic_name)} "
+                "publisher(s))",
                 throttle_duration_sec=2.0)
 
     def destroy_node(self) -> None:

@@ -56,7 +56,7 @@ class Geometry:
     """The arm's sizes: pulley radius r and link length l from Table 2, P0 of each muscle."""
 
     r: float = TABLE_2.r
-    l: float = TABLE_2.l
+    l: float = TABLE_2.l  # noqa: E741 (Table 2's symbol, as ArmParameters.l)
     p0_bicep: float = TABLE_2.P0b
     p0_tricep: float = TABLE_2.P0t
 

@@ -295,6 +295,7 @@ class BagServer:
 
 
 def parse_arguments(argv: list[str]) -> argparse.Namespace:
+    """The options of ``pam-arm replay --live``, checked: a bad one is refused."""
     p = Parser(prog="pam-arm replay --live", description=(
         "Serve a rosbag2 MCAP bag (folder or .mcap) to Foxglove over its WebSocket protocol, "
         "with play, pause, seek and speed from Foxglove's playback bar."))

@@ -59,8 +59,8 @@ class ArmParameters:
     """Table 2: the arm. SI units except pressures, in kPa as in the paper."""
 
     m: float = 20.0  #: mass at the end of the arm [kg]
-    l: float = 0.5  #: arm length [m]
-    I: float = 1.667  #: arm moment of inertia [kg·m²], as printed (see docs/paper.md)
+    l: float = 0.5  #: arm length [m]  # noqa: E741 (Table 2's symbol)
+    I: float = 1.667  #: arm moment of inertia [kg·m²], as printed (see docs/paper.md)  # noqa: E741 (Table 2's symbol)
     g: float = 9.81  #: gravity [m/s²]
     r: float = 0.05  #: pulley radius [m]
     P0b: float = 400.0  #: initial bicep pressure [kPa]
@@ -161,7 +161,8 @@ class Model:
     def acceleration(self, q: float, qdot: float, delta_p: float) -> float:
         """q̈ = f(q, q̇) + b·ΔP [rad/s²], ΔP in kPa."""
         # f inlined: this runs four times a step.
-        return _eq15(q, qdot, cos(q), self.positive if qdot > 0.0 else self.negative) + self.b * delta_p
+        side = self.positive if qdot > 0.0 else self.negative
+        return _eq15(q, qdot, cos(q), side) + self.b * delta_p
 
     def torque(self, q: float, qdot: float, delta_p: float) -> float:
         """Muscle torque τ = (F_t − F_b) r [N·m] of eq. 2, from eq. 1."""
@@ -232,8 +233,10 @@ def derive(arm: ArmParameters = TABLE_2, muscles: dict = TABLE_1) -> Model:
 
 #: Table 3 as printed (δ3 has one value for both columns there).
 TABLE_3 = Model(
-    positive=(-0.00012581, -0.0002257, -0.033579, -1.9355e-07, -2.879e-05, -0.013103, -18.9871, 0.015115),
-    negative=(-0.00012581, 0.0002257, -0.033579, -1.9355e-07, 2.879e-05, -0.013103, -18.9871, -0.015115),
+    positive=(-0.00012581, -0.0002257, -0.033579, -1.9355e-07, -2.879e-05, -0.013103, -18.9871,
+              0.015115),
+    negative=(-0.00012581, 0.0002257, -0.033579, -1.9355e-07, 2.879e-05, -0.013103, -18.9871,
+              -0.015115),
     b=0.019355,
 )
 

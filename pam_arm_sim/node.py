@@ -144,7 +144,8 @@ class PlantNode(Node):
             node = node_key(self, name)
             # Either topic will do (a recorder of a few topics still takes /clock); the run
             # starts only with every subscriber shown matched anyway (_all_matched).
-            if not any(matched(self, pub, needs=node) for pub in (self._state_pub, self._clock_pub)):
+            publishers = (self._state_pub, self._clock_pub)
+            if not any(matched(self, pub, needs=node) for pub in publishers):
                 missing.append(f"{node[0].rstrip('/')}/{node[1]} subscribed to "
                                f"{self._state_pub.topic_name} or {self._clock_pub.topic_name}")
         return missing

@@ -15,8 +15,8 @@ import pytest
 PACKAGES = ("pam_arm_common", "pam_arm_sim", "pam_arm_control", "pam_arm_reference",
             "pam_arm_bag", "pam_arm_live", "pam_arm_analysis", "pam_arm_analysis.loop",
             "pam_arm_analysis.sweeps", "pam_arm_analysis.paper", "pam_arm_analysis.report")
-_SECTION = re.compile(r"^\s*Parameters\s*\n\s*-{3,}\s*\n(.*?)(?:\n\s*\n\s*[A-Z][a-z]+\s*\n\s*-{3,}|\Z)",
-                      re.S | re.M)
+_SECTION = re.compile(r"^\s*Parameters\s*\n\s*-{3,}\s*\n(.*?)"
+                      r"(?:\n\s*\n\s*[A-Z][a-z]+\s*\n\s*-{3,}|\Z)", re.S | re.M)
 _ENTRY = re.compile(r"^\s{0,8}([A-Za-z_*][\w*]*(?:\s*,\s*[A-Za-z_*][\w*]*)*)\s*(?::|$)", re.M)
 
 
@@ -46,7 +46,8 @@ def public_callables():
         module = importlib.import_module(package)
         for name in getattr(module, "__all__", ()):
             obj = getattr(module, name)
-            if inspect.isfunction(obj) or (inspect.isclass(obj) and not dataclasses.is_dataclass(obj)
+            if inspect.isfunction(obj) or (inspect.isclass(obj)
+                                           and not dataclasses.is_dataclass(obj)
                                            and not issubclass(obj, BaseException)
                                            and "__init__" in vars(obj)):
                 yield f"{package}.{name}", obj

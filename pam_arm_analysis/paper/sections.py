@@ -42,7 +42,7 @@ class Section:
     result: Any = None  #: made already: taken as it is instead of running the study
 
     def made(self, result) -> Section:
-        """This section with its result made already (e.g. by a test)."""
+        """The same section with its result made already (e.g. by a test)."""
         return replace(self, result=result)
 
 

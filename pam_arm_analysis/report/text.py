@@ -56,7 +56,8 @@ def _run_lines(m: RunMeasures) -> list[str]:
     lines = [f"### {m.name}", "",
              f"- bag: `{m.source}`",
              f"- {fmt(m.duration)} s from t = {fmt(m.start)} s; errors scored on the "
-             f"{'true q (plant_state)' if m.scored_on == 'truth' else 'measured q (joint_states)'}; "
+             f"{'true q (plant_state)' if m.scored_on == 'truth' else 'measured q (joint_states)'}"
+             "; "
              f"settled window from t = {fmt(m.settle)} s"]
     lines += [f"- note: {note}" for note in m.notes]
     return lines + ["", *_steps_table(m), ""]

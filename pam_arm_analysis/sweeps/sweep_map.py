@@ -81,7 +81,10 @@ def compute_map(spec: SweepSpec, table: dict, x: str, y: str, metric: str) -> Ma
 
 
 def map_stem(m: Map) -> str:
-    """File stem of a map, e.g. ``rms_error-pam_arm_controller.sta.gain-pam_arm_sim.uncertainty``."""
+    """File stem of a map.
+
+    For example ``rms_error-pam_arm_controller.sta.gain-pam_arm_sim.uncertainty``.
+    """
     return "-".join((m.metric, m.x.replace(":", "."), m.y.replace(":", ".")))
 
 

@@ -1,5 +1,6 @@
 """The rclpy side of :mod:`pam_arm_common`: what every node's glue shares. Importing this
-package imports nothing; each module is imported for what it holds:
+package imports nothing; each module is imported for what it holds.
+
 
 - :mod:`~pam_arm_common.ros.process`: :func:`run`, the main() of every process, and
   :class:`StartupError`;

@@ -71,4 +71,7 @@ def messages_in_complete_chunks(path: Path) -> int:
 @pytest.fixture
 def samples() -> SimpleNamespace:
     """The sample-bag helpers above: ``samples.write_run(folder)``, ``samples.FLOAT64``, ..."""
-    return SimpleNamespace(TYPESTORE=TYPESTORE, FLOAT64=FLOAT64, JOINT_STATE=JOINT_STATE, OFFERED=OFFERED, cdr_float64=cdr_float64, joint_state=joint_state, write_run=write_run, messages_in_complete_chunks=messages_in_complete_chunks)
+    return SimpleNamespace(TYPESTORE=TYPESTORE, FLOAT64=FLOAT64, JOINT_STATE=JOINT_STATE,
+                           OFFERED=OFFERED, cdr_float64=cdr_float64, joint_state=joint_state,
+                           write_run=write_run,
+                           messages_in_complete_chunks=messages_in_complete_chunks)

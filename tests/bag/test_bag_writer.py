@@ -199,7 +199,8 @@ def test_a_channel_is_written_with_its_first_message_and_the_qos_known_then(tmp_
     w = BagWriter(tmp_path / "b")
     w.add_topic("/early", samples.FLOAT64)  # subscribed before any publisher: no offers yet
     w.add_topic("/late", samples.FLOAT64)
-    assert w.update_topic("/early", offered_qos_profiles=[samples.OFFERED], type_description_hash="h")
+    assert w.update_topic("/early", offered_qos_profiles=[samples.OFFERED],
+                          type_description_hash="h")
     w.write("/early", samples.cdr_float64(1.0), 1)
     assert not w.update_topic("/early", offered_qos_profiles=[])  # in the file: frozen
     w.flush()

@@ -125,7 +125,8 @@ def test_two_arms_in_namespaces_do_not_cross_talk(
         for n in [probe, *nodes]:
             executor.add_node(n)
         built[ns] = (nodes[-1], probe)
-    assert spin_until(executor, lambda: all(p.finished.done() for p, _ in built.values()), timeout=120)
+    assert spin_until(executor, lambda: all(p.finished.done() for p, _ in built.values()),
+                      timeout=120)
     for ns, law in arms.items():
         plant, probe = built[ns]
         spin_until(executor, lambda: len(probe.states) >= 2000, timeout=5)

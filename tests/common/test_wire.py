@@ -59,7 +59,8 @@ def test_reference_clock_float64_and_state_array_bytes_are_rclpys(rng):
 
 @pytest.mark.parametrize("msg", [
     JointState(name=["shoulder"], position=[1.0], velocity=[0.0], effort=[0.0]),   # another joint
-    JointState(name=["elbow", "wrist"], position=[1.0, 2.0], velocity=[0.0, 0.0], effort=[0.0, 0.0]),
+    JointState(name=["elbow", "wrist"], position=[1.0, 2.0], velocity=[0.0, 0.0],
+               effort=[0.0, 0.0]),
     JointState(name=["elbow"], position=[1.0], velocity=[0.0], effort=[]),         # no effort
 ])
 def test_other_layouts_are_not_read(msg):

@@ -30,7 +30,8 @@ def _clock(sec, nanosec):
 
 N = len(STATE_FIELDS)
 CASES = {
-    "joint_state": (lambda: wire.joint_state(JOINT), (12, 345, 1.25, -0.5, 3.75), lambda v: _stamped(
+    "joint_state": (lambda: wire.joint_state(JOINT), (12, 345, 1.25, -0.5, 3.75),
+                    lambda v: _stamped(
         JointState(name=[JOINT], position=[v[2]], velocity=[v[3]], effort=[v[4]]), v[0], v[1])),
     "reference": (lambda: wire.reference(JOINT), (3, 999, 0.5, -1.5, 2.5), lambda v: _stamped(
         JointTrajectory(joint_names=[JOINT], points=[JointTrajectoryPoint(

@@ -52,7 +52,8 @@ def test_the_paper_sta_warns_that_eq30_fails(context):
 
     from pam_arm_control.node import ControllerNode
 
-    controller = ControllerNode(context=context, parameter_overrides=[Parameter("law", value="sta")])
+    controller = ControllerNode(context=context,
+                                parameter_overrides=[Parameter("law", value="sta")])
     try:
         report = controller.report()
         assert report.level == WARN and "eq. 30" in report.message

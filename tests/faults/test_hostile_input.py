@@ -115,7 +115,8 @@ def test_a_new_run_is_told_by_the_clock_going_back(context, executor, spin_until
     assert controller.answered == 2 * STEPS
 
 
-def test_a_non_finite_delta_p_is_not_published_and_the_law_state_is_kept(context, executor, spin_until):
+def test_a_non_finite_delta_p_is_not_published_and_the_law_state_is_kept(context, executor,
+                                                                          spin_until):
     controller = ControllerNode(context=context, parameter_overrides=[])
     probe = Node("probe", context=context)
     got = []
@@ -125,7 +126,8 @@ def test_a_non_finite_delta_p_is_not_published_and_the_law_state_is_kept(context
     for n in (controller, probe):
         executor.add_node(n)
     assert spin_until(executor, lambda: states.get_subscription_count() and
-                      refs.get_subscription_count() and controller._command_pub.get_subscription_count(),
+                      refs.get_subscription_count()
+                      and controller._command_pub.get_subscription_count(),
                       timeout=10)
     refs.publish(_reference(0))
     refs.publish(_reference(1_000_000))
@@ -203,7 +205,8 @@ def test_a_reference_that_would_overflow_is_refused():
 def test_a_retune_that_comes_to_meet_eq30_is_applied_and_said(context):
     # Found by the fuzz test: the check logged at WARN, then at INFO from one call site, which
     # rclpy's logger refuses by raising, out of the parameter callback, after the value was set.
-    controller = ControllerNode(context=context, parameter_overrides=[Parameter("law", value="sta")])
+    controller = ControllerNode(context=context,
+                                parameter_overrides=[Parameter("law", value="sta")])
     try:
         for value in (5.0, 1.0, 5.0):  # with λ = 2, W = 1 breaks eq. 30 and W = 5 meets it
             result = controller.set_parameters([Parameter("sta.integral_gain", value=value)])[0]
@@ -284,7 +287,8 @@ def test_a_look_at_the_graph_before_the_run_does_not_refuse_the_controller_for_e
         context, executor, spin_until):
     # Before the run the plant names every 2 s the nodes that are not controllers. One look
     # at the graph fell between the controller's publisher and its subscription coming on it
-    # (it makes them in that order); that verdict was kept, and the controller's first answer was refused for ever.
+    # (it makes them in that order); that verdict was kept, and the controller's first answer
+    # was refused for ever.
     nodes = graph.build(context, SCENARIO.parameters())
     plant = nodes[-1]
     assert spin_until(executor, lambda: plant._delta_p_senders())  # nothing spun: not started

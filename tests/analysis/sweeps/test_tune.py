@@ -1,6 +1,7 @@
-"""Gain tuning (pam_arm_analysis.sweeps.tune, ``pam-arm tune``): the optimum of a brute-force grid of
-direct simulate calls found; the same result on 1 and 2 workers; the paper's row = a sweep of
-the same draws; every spec error refused naming its key; tuned.yaml loads into a controller."""
+"""Gain tuning (pam_arm_analysis.sweeps.tune, ``pam-arm tune``): the optimum of a brute-force
+grid of direct simulate calls found; the same result on 1 and 2 workers; the paper's row = a
+sweep of the same draws; every spec error refused naming its key; tuned.yaml loads into a
+controller."""
 
 from __future__ import annotations
 

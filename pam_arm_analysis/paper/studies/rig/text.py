@@ -98,7 +98,7 @@ def _monte_carlo(st: Result) -> list[str]:
     if not st.monte_carlo:
         return []
     rows = []
-    for (profile, law), scores in st.monte_carlo.items():
+    for (_profile, law), scores in st.monte_carlo.items():
         e = [s.rms_error for s in scores]
         tv = [s.total_variation for s in scores]
         lost = sum(s.lost for s in scores)

@@ -53,7 +53,8 @@ SPREAD = 0.05
 SEED = 0
 #: The grid key of the law, for the maps of both laws.
 LAW = f"{CONTROLLER_NODE}:law"
-#: Φ, Γm, ΓM of eq. 30: the paper's, as :func:`~pam_arm_control.conditions.sta_conditions` takes them.
+#: Φ, Γm, ΓM of eq. 30: the paper's, as :func:`~pam_arm_control.conditions.sta_conditions` takes
+#: them.
 EQ30_BOUNDS = {name: p.default for name, p in inspect.signature(sta_conditions).parameters.items()
                if name in ("phi", "gamma_min", "gamma_max")}
 #: W = Φ/Γm of eq. 30 with those bounds: W must exceed it.
