@@ -114,6 +114,13 @@ class Csmc:
     With a boundary layer φ > 0, u_sw = −k sat(s/φ): the relay's continuous approximation of
     Slotine & Li, *Applied Nonlinear Control* (1991), section 7.3 — no chattering, at the
     price of s kept only within |s| ≲ φ·|Δf|/k instead of on s = 0. φ = 0 is the relay.
+
+    Parameters
+    ----------
+    gain : float
+        k of eq. 26, the relay's amplitude [rad/s², as b·ΔP].
+    boundary_layer : float
+        φ [rad/s], the width of the boundary layer; 0 = the relay (the paper).
     """
 
     name = "csmc"
@@ -152,12 +159,23 @@ class SuperTwisting:
 
     The integral is advanced by the time since the previous call with the sign of the
     previous s, which is z_{k+1} = z_k − W sign(s_k)·dt of docs/contracts.md for a fixed step.
+
+    Parameters
+    ----------
+    gain : float
+        λ of eq. 29, the gain of the −λ|s|^ρ sign(s) term (the paper's 2; not the surface
+        slope λ of eq. 19).
+    integral_gain : float
+        W of eq. 29, the integral's rate ż = −W sign(s) [rad/s³] (the paper's 1).
+    exponent : float
+        ρ of eq. 29, the power of |s| (the paper's 1/2; eq. 30 asks 0 < ρ ≤ 0.5).
     """
 
     name = "sta"
     code = 1
 
-    def __init__(self, gain: float = 2.0, integral_gain: float = 1.0, exponent: float = 0.5) -> None:
+    def __init__(self, gain: float = 2.0, integral_gain: float = 1.0,
+                 exponent: float = 0.5) -> None:
         self.gain = checked("sta.gain", gain)
         self.integral_gain = checked("sta.integral_gain", integral_gain)
         self.exponent = checked("sta.exponent", exponent)
@@ -183,11 +201,7 @@ class SuperTwisting:
         after :meth:`switching` with ``saturated`` true (or, on arrays, true where) the command
         was clipped.
         """
-        if not isinstance(saturated, np.ndarray):
-            if saturated:
-                self._sign = sign(self.integral - realizable)
-        elif saturated.any():
-            self._sign = np.where(saturated, sign(self.integral - realizable), self._sign)
+        _condition_integral(self, realizable, saturated)
 
     def reset(self, u_sw=0.0, s=0.0) -> None:
         """Clear the state; with (u_sw, s) from the law in force until now, start the integral
@@ -203,10 +217,25 @@ class SuperTwisting:
         self.exponent = config.sta_exponent
 
 
+def _condition_integral(law: SuperTwisting | AdaptiveSuperTwisting, realizable,
+                        saturated) -> None:
+    """The conditioning of z both super-twisting laws share (see
+    :meth:`SuperTwisting.condition`): where saturated, the sign z integrates with is that of
+    z − realizable.
+    """
+    if not isinstance(saturated, np.ndarray):
+        if saturated:
+            law._sign = sign(law.integral - realizable)
+    elif saturated.any():
+        law._sign = np.where(saturated, sign(law.integral - realizable), law._sign)
+
+
 class AdaptiveSuperTwisting:
     """Adaptive-gain super-twisting, ASTA: Y. Shtessel, M. Taleb, F. Plestan, "A novel
     adaptive-gain supertwisting sliding mode controller: methodology and application",
-    Automatica 48(5) (2012) 759-769, eq. 7-8 of its Theorem 1:
+    Automatica 48(5) (2012) 759-769, eq. 7-8 of its Theorem 1.
+
+    ::
 
         u_sw = −α|s|^(1/2) sign(s) + z,    ż = −(β/2) sign(s),
         α̇ = ω1 √(γ1/2) sign(|s| − μ)  if α > α_m,  else η,    β = 2εα + λ + 4ε².
@@ -227,6 +256,25 @@ class AdaptiveSuperTwisting:
     does not grow (a conditional integration, Åström & Hägglund, *Advanced PID Control*
     (2006) section 3.5): a larger gain cannot be realized then, and growing it would be the
     adaptive law's own windup.
+
+    Parameters
+    ----------
+    initial_gain : float
+        α(0), the gain α of the −α|s|^(1/2) sign(s) term at the start.
+    omega : float
+        ω1 of the adaptation α̇ = ω1 √(γ1/2) sign(|s| − μ), α's rate with γ1 (per second).
+    gamma : float
+        γ1 of the same adaptation.
+    mu : float
+        μ [rad/s]: the real sliding mode |s| ≤ μ that α grows until it keeps.
+    min_gain : float
+        α_m, the floor of α; at or below it α̇ = η.
+    eta : float
+        η, the rate α̇ at the floor (per second).
+    epsilon : float
+        ε of β = 2εα + λ + 4ε².
+    lam : float
+        λ of β = 2εα + λ + 4ε² (not the λ of eq. 29).
     """
 
     name = "asta"
@@ -280,7 +328,7 @@ class AdaptiveSuperTwisting:
         """While saturated: z conditioned as :meth:`SuperTwisting.condition` does, α held from
         growing (see the class docstring).
         """
-        SuperTwisting.condition(self, realizable, saturated)
+        _condition_integral(self, realizable, saturated)
         if not isinstance(saturated, np.ndarray):
             if saturated and self._alpha_dot > 0.0:
                 self._alpha_dot = 0.0
@@ -308,7 +356,13 @@ class AdaptiveSuperTwisting:
 
 
 def make_law(config: ControllerConfig):
-    """The switching law that ``config.law`` names, with its gains."""
+    """The switching law that ``config.law`` names, with its gains.
+
+    Parameters
+    ----------
+    config : ControllerConfig
+        The controller's parameters: ``law`` and the gains of that law.
+    """
     if config.law == "sta":
         return SuperTwisting(config.sta_gain, config.sta_integral_gain, config.sta_exponent)
     if config.law == "asta":

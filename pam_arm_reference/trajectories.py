@@ -7,6 +7,7 @@ Each trajectory is a frozen value, called with the time t [s] and returning
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from dataclasses import dataclass
 
@@ -31,7 +32,11 @@ class Sines:
         freqs = _entry("sines.frequencies", self.frequencies)
         _bounded_sines(self.amplitude, freqs)
         object.__setattr__(self, "frequencies", freqs)
-        object.__setattr__(self, "_omegas", tuple(2.0 * math.pi * f for f in freqs))
+
+    @functools.cached_property
+    def _omegas(self) -> tuple[float, ...]:
+        """The angular frequencies ω_i = 2π f_i [rad/s], made once (at the first call)."""
+        return tuple(2.0 * math.pi * f for f in self.frequencies)
 
     def __call__(self, t: float) -> tuple[float, float, float]:
         a = self.amplitude
@@ -113,7 +118,13 @@ def _entry(name: str, value):
 
 
 def make_reference(config: ReferenceConfig):
-    """The trajectory ``config.profile`` names."""
+    """The trajectory ``config.profile`` names.
+
+    Parameters
+    ----------
+    config : ReferenceConfig
+        The reference's parameters: ``profile`` and that profile's values.
+    """
     if config.profile == "steps":
         return Steps(config.steps_times, config.steps_positions)
     return Sines(config.sines_offset, config.sines_amplitude, config.sines_frequencies)

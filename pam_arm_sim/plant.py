@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 
@@ -41,6 +42,10 @@ STATE_BOUND = (1.0e3, 1.0e5)
 #: The longest sim time [s] a run can count: its clock is int64 nanoseconds (a ROS time, a
 #: bag's log time), so a ``duration`` or ``command_delay`` beyond it has no step count.
 MAX_SIM_TIME = (2**63 - 1) / 1e9
+
+#: A value of the state or the command: a float for one plant, an array of R for the R plants
+#: of a :class:`BatchPlant`, which runs the same code element-wise.
+FloatOrArray: TypeAlias = float | np.ndarray
 
 
 class StateOutOfRange(ValueError):
@@ -132,25 +137,46 @@ class Plant:
     and one RK4 step: of (q, q̇) with the command held (``time_constant`` 0, the paper), or of
     (q, q̇, ΔP_a) with dΔP_a/dt = (ΔP_c − ΔP_a)/τ (:func:`~pam_arm_sim.model.rk4_lag_step`).
     Then the sensors measure the new state: ``q_m``, ``qdot_m`` (the true ones when exact).
+
+    Parameters
+    ----------
+    model : Model
+        The true plant f0 + Δf (eq. 15) to integrate, e.g. :meth:`PlantConfig.true_model`
+        (a BatchModel in :class:`BatchPlant`).
+    q0 : float
+        q(0), the initial angle [rad].
+    qdot0 : float
+        q̇(0), the initial angular velocity [rad/s].
+    dt : float
+        The step [s], at least 1 ns.
+    limit : float
+        The saturation |ΔP| ≤ ``limit`` [kPa]; 0 = no limit (the paper).
+    delay_steps : int
+        The transport delay of ΔP in steps of dt; 0 = none (the paper).
+    time_constant : float
+        τ [s] of the pressure lag dΔP_a/dt = (ΔP_c − ΔP_a)/τ; 0 = no lag (the paper).
+    sensors : Sensors, optional
+        What measures ``q_m`` and ``qdot_m``; None = exact (the true state).
     """
 
-    def __init__(self, model: Model, q0: float = 1.0, qdot0: float = 0.0, dt: float = 0.001,
-                 limit: float = 0.0, delay_steps: int = 0, *, time_constant: float = 0.0,
-                 sensors: Sensors | None = None) -> None:
+    def __init__(self, model: Model | BatchModel, q0: float = 1.0, qdot0: float = 0.0,
+                 dt: float = 0.001, limit: float = 0.0, delay_steps: int = 0, *,
+                 time_constant: float = 0.0, sensors: Sensors | None = None) -> None:
         self.set_model(model)
         self.dt = finite("dt", dt, low=0.0, low_open=True)
         self.dt_ns = round(dt * 1e9)
         require(self.dt_ns >= 1, "dt", dt, "must be at least 1 ns")
-        self.q = finite("initial_position", q0)
-        self.qdot = finite("initial_velocity", qdot0)
+        self.q: FloatOrArray = finite("initial_position", q0)
+        self.qdot: FloatOrArray = finite("initial_velocity", qdot0)
         self.k = 0
         self.limit = finite("delta_p_limit", limit, low=0.0)
-        self.rejected = 0
-        self.last_good = 0.0  #: the last ΔP that passed the hygiene [kPa]
-        self.applied = 0.0  #: the command held over the last step, after the clip [kPa]
-        self.commanded = 0.0  #: the same before the clip [kPa]
+        self.rejected: int | np.ndarray = 0
+        self.last_good: FloatOrArray = 0.0  #: the last ΔP that passed the hygiene [kPa]
+        #: the command held over the last step, after the clip [kPa]
+        self.applied: FloatOrArray = 0.0
+        self.commanded: FloatOrArray = 0.0  #: the same before the clip [kPa]
         self.time_constant = finite("pressure_time_constant", time_constant, low=0.0)
-        self.pressure = 0.0  #: ΔP_a now [kPa] (with a lag; see :attr:`acting`)
+        self.pressure: FloatOrArray = 0.0  #: ΔP_a now [kPa] (with a lag; see :attr:`acting`)
         self._line: deque = deque(maxlen=0)
         self.set_delay(delay_steps)
         self.sensors = Sensors() if sensors is None else sensors
@@ -164,7 +190,7 @@ class Plant:
                    time_constant=config.pressure_time_constant,
                    sensors=Sensors.from_config(config))
 
-    def set_model(self, model: Model) -> None:
+    def set_model(self, model: Model | BatchModel) -> None:
         """Replace the true plant between steps (e.g. a change of ``uncertainty``)."""
         self.model = model
         self._acceleration = model.acceleration
@@ -190,7 +216,7 @@ class Plant:
         """Whether ΔP [kPa] is a usable command: finite and within ±PLAUSIBLE_DELTA_P."""
         return -PLAUSIBLE_DELTA_P <= delta_p <= PLAUSIBLE_DELTA_P  # False for NaN and ±inf too
 
-    def step(self, delta_p: float) -> None:
+    def step(self, delta_p: FloatOrArray) -> None:
         """Advance one step with the command ΔP [kPa] (see the class docstring)."""
         delta_p = self._refuse_bad(delta_p)
         if self.delay_steps:
@@ -253,15 +279,16 @@ class Plant:
                 f"the state left the physical range at t = {self.t:g} s: q = {self.q:g} rad, "
                 f"q̇ = {self.qdot:g} rad/s (bounds ±{q_bound:g}, ±{qdot_bound:g})")
 
-    def _refuse_bad(self, delta_p: float) -> float:
+    def _refuse_bad(self, delta_p: FloatOrArray) -> FloatOrArray:
         """The command, or the last good one in place of a refused one (counted)."""
-        if self.accepts(delta_p):
+        # One plant's float here; BatchPlant overrides this for its arrays.
+        if self.accepts(delta_p):  # type: ignore[arg-type]
             self.last_good = delta_p
             return delta_p
         self.rejected += 1
         return self.last_good
 
-    def _saturate(self, delta_p: float) -> float:
+    def _saturate(self, delta_p: FloatOrArray) -> FloatOrArray:
         limit = self.limit
         if -limit <= delta_p <= limit:
             return delta_p
@@ -275,9 +302,10 @@ class Plant:
         self.last_good = 0.0
 
     @property
-    def torque(self) -> float:
+    def torque(self) -> FloatOrArray:
         """τ [N·m] at the current state with the ΔP acting now (eq. 1-2)."""
-        return self.model.torque(self.q, self.qdot, self.acting)
+        # A Model is given one plant's floats, a BatchModel the arrays of a BatchPlant.
+        return self.model.torque(self.q, self.qdot, self.acting)  # type: ignore[arg-type]
 
 
 class BatchPlant(Plant):
@@ -292,6 +320,20 @@ class BatchPlant(Plant):
         The R true models.
     runs : int
         R.
+    q0 : float
+        q(0), the initial angle [rad] of every run.
+    qdot0 : float
+        q̇(0), the initial angular velocity [rad/s] of every run.
+    dt : float
+        The step [s], at least 1 ns.
+    limit : float
+        The saturation |ΔP| ≤ ``limit`` [kPa]; 0 = no limit (the paper).
+    delay_steps : int
+        The transport delay of ΔP in steps of dt; 0 = none (the paper).
+    time_constant : float
+        τ [s] of the pressure lag dΔP_a/dt = (ΔP_c − ΔP_a)/τ; 0 = no lag (the paper).
+    sensors : BatchSensors, optional
+        What measures the R runs' ``q_m`` and ``qdot_m``; None = exact (the true states).
     """
 
     def __init__(self, model: BatchModel, runs: int, q0: float = 1.0, qdot0: float = 0.0,
@@ -308,8 +350,11 @@ class BatchPlant(Plant):
         self.q_m = np.full(runs, self.q_m)
         self.qdot_m = np.full(runs, self.qdot_m)
 
+    # A batch needs its factors too: no caller makes a Plant or a BatchPlant from a config
+    # without knowing which of the two it makes.
     @classmethod
-    def from_config(cls, config: PlantConfig, factors: np.ndarray) -> BatchPlant:
+    def from_config(  # type: ignore[override]
+            cls, config: PlantConfig, factors: np.ndarray) -> BatchPlant:
         """R plants whose δ_i are the nominal preset's times ``factors[i, run]``."""
         factors = np.asarray(factors, dtype=float)
         runs = factors.shape[1]
@@ -320,13 +365,13 @@ class BatchPlant(Plant):
                    config.delta_p_limit, config.delay_steps,
                    time_constant=config.pressure_time_constant, sensors=sensors)
 
-    def _refuse_bad(self, delta_p: np.ndarray) -> np.ndarray:
+    def _refuse_bad(self, delta_p: FloatOrArray) -> FloatOrArray:
         ok = np.abs(delta_p) <= PLAUSIBLE_DELTA_P  # False for NaN and ±inf too
         self.rejected += ~ok
         self.last_good = np.where(ok, delta_p, self.last_good)
         return self.last_good
 
-    def _saturate(self, delta_p: np.ndarray) -> np.ndarray:
+    def _saturate(self, delta_p: FloatOrArray) -> FloatOrArray:
         return np.clip(delta_p, -self.limit, self.limit)
 
     def _check_state(self) -> None:
