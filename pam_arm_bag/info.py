@@ -85,6 +85,14 @@ def info(path: str | os.PathLike, damaged: list | None = None) -> str:
 
     ``damaged`` is :meth:`BagReader.damaged_chunks`'s answer when the caller has it already
     (None: every chunk is checked here).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The bag folder or a ``.mcap`` file.
+    damaged : list, optional
+        The bag's damaged chunks, as :meth:`BagReader.damaged_chunks` gives them; None = check
+        every chunk here.
     """
     with BagReader(path) as reader:
         damaged = reader.damaged_chunks() if damaged is None else damaged

@@ -137,6 +137,15 @@ class BagReader:
     ``allow_truncated=True`` a cut-off file is read up to its last complete chunk; with
     ``metadata_yaml=False`` a folder's ``metadata.yaml`` is not read (reindex rewrites it).
     Usable as a context manager; :meth:`messages` is a generator.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The bag folder or a ``.mcap`` file.
+    allow_truncated : bool
+        Read a cut-off file up to its last complete chunk instead of refusing it.
+    metadata_yaml : bool
+        Read a folder's ``metadata.yaml`` (False: only the MCAP files).
     """
 
     def __init__(self, path: str | os.PathLike, *, allow_truncated: bool = False,

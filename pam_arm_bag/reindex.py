@@ -69,6 +69,11 @@ def reindex(path: str | os.PathLike) -> ReindexResult:
     one is kept as ``metadata.yaml.orig``), as ``ros2 bag reindex`` does, unless a bare
     ``.mcap`` was given that shares its folder with other ``.mcap`` files. Complete files are
     not touched.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The bag folder, or one ``.mcap`` file of it.
     """
     path = Path(path)
     if not path.exists():

@@ -33,6 +33,13 @@ def claim_domain(first: int | None = None) -> int:
 
     A domain is held by an exclusive lock on a file in the temp folder; the lock goes with
     the process, so a crashed run frees its domain. Raises RuntimeError when all are taken.
+
+    Parameters
+    ----------
+    first : int, optional
+        Where the search starts in the pool of ids 1-101: the id ``first % 101 + 1`` is tried
+        first, then the next ones, wrapping around; None = the process id, so that concurrent
+        processes start apart.
     """
     folder = Path(tempfile.gettempdir()) / "pam-arm-domains"
     folder.mkdir(exist_ok=True)

@@ -140,6 +140,15 @@ def parameter(default: Any, description: str, *, name: str | None = None, **rule
 
     ``rules`` are those of :class:`Spec`: ``low``, ``high``, ``low_open``, ``high_open``,
     ``choices``, ``read_only``, ``min_length``, ``item``, ``rule`` and ``rule_text``.
+
+    Parameters
+    ----------
+    default : Any
+        The parameter's default value, checked against ``rules``.
+    description : str
+        What the parameter is, with its unit: the ROS parameter's description.
+    name : str, optional
+        The ROS parameter name; None = the field name.
     """
     entry = Spec(name=name or "", field="", default=default, description=description, **rules)
     entry.validate(default)  # a schema whose own default breaks its rules is a bug: fail early
@@ -171,7 +180,13 @@ def realtime_priority_parameter(what: str) -> Any:
 
 
 def specs(config_cls: type) -> Iterator[Spec]:
-    """The parameters of a config class, in declaration order."""
+    """The parameters of a config class, in declaration order.
+
+    Parameters
+    ----------
+    config_cls : type
+        A config dataclass made of :func:`parameter` fields.
+    """
     for f in dataclasses.fields(config_cls):
         entry = f.metadata.get("ros")
         if entry is not None:
@@ -204,6 +219,15 @@ def from_parameters(config_cls: type, values: dict[str, Any], base: Any = None) 
     """A config from ROS-named values, the rest from ``base`` (or the defaults).
 
     Raises ValueError for unknown names or values that break a rule.
+
+    Parameters
+    ----------
+    config_cls : type
+        The config dataclass to make (e.g. :class:`~pam_arm_sim.plant.PlantConfig`).
+    values : dict
+        ROS parameter name → value, for the parameters to set.
+    base : Config, optional
+        The config whose values the others keep; None = the defaults.
     """
     by_name = {s.name: s for s in specs(config_cls)}
     unknown = sorted(set(values) - set(by_name))
@@ -217,7 +241,13 @@ def from_parameters(config_cls: type, values: dict[str, Any], base: Any = None) 
 
 
 def to_parameters(config: Any) -> dict[str, Any]:
-    """ROS name → value of a config."""
+    """ROS name → value of a config.
+
+    Parameters
+    ----------
+    config : Config
+        A config dataclass made of :func:`parameter` fields.
+    """
     return {s.name: getattr(config, s.field) for s in specs(type(config))}
 
 

@@ -75,6 +75,20 @@ def sta_conditions(law: StaGains, phi: float = 0.5, gamma_min: float = 0.9,
     With the paper's Φ = 0.5, Γm = 0.9, ΓM = 1.1 and W = 1: W > 0.5556 and λ² ≥ 9.0535
     (λ ≥ 3.009); the paper's 3.6885 is an arithmetic slip (docs/paper.md), so its λ = 2 breaks its
     own sufficient condition. Issues a :class:`UserWarning` when a condition fails.
+
+    Parameters
+    ----------
+    law : StaGains
+        The gains λ (``gain``), W (``integral_gain``) and ρ (``exponent``) of eq. 29, e.g. a
+        ``SuperTwisting``.
+    phi : float
+        Φ, the bound of the perturbation's rate, |Δḟ| ≤ Φ (the paper's 0.5).
+    gamma_min : float
+        Γm, the least gain γ of the input in eq. 31 (the paper's 0.9).
+    gamma_max : float
+        ΓM, the largest gain γ of the input in eq. 31 (the paper's 1.1).
+    warn : bool
+        Issue the :class:`UserWarning` when a condition fails.
     """
     W = law.integral_gain
     W_min = phi / gamma_min
@@ -131,6 +145,17 @@ def asta_conditions(law: AstaGains, lipschitz: float | None = None, dt: float = 
     """Check the ASTA ``law`` (an ``AdaptiveSuperTwisting``) as :class:`AstaConditions` says;
     ``lipschitz`` is the differentiator's L when q̇ comes from it (None: the measured q̇).
     Issues a :class:`UserWarning` when a condition fails.
+
+    Parameters
+    ----------
+    law : AstaGains
+        The law's α(0), α_m, μ and β(α), e.g. an ``AdaptiveSuperTwisting``.
+    lipschitz : float, optional
+        L of the differentiator when q̇ comes from it; None = the measured q̇.
+    dt : float
+        The control step [s]: with L, the accuracy of s is about 1.5·L·dt.
+    warn : bool
+        Issue the :class:`UserWarning` when a condition fails.
     """
     floor = 1.5 * lipschitz * dt if lipschitz else 0.0
     alpha_eq30 = math.inf

@@ -37,6 +37,13 @@ def make_differentiator(config: ControllerConfig) -> Differentiator | None:
 def make_controller(config: ControllerConfig, model) -> SlidingModeController:
     """The controller ``config`` describes, cancelling the f0 of ``model`` (a Model, or a
     BatchModel for a batch): what the node and the offline loops build.
+
+    Parameters
+    ----------
+    config : ControllerConfig
+        The controller's parameters: its law and gains, surface slope, limit, differentiator.
+    model : Model or BatchModel
+        The nominal model whose f0 (eq. 23's u_eq) the controller cancels.
     """
     return SlidingModeController(model, make_law(config), config.surface_slope,
                                  config.delta_p_limit, make_differentiator(config))

@@ -149,6 +149,11 @@ def _to_foxglove(name: str, value: Any, is_double: bool) -> foxglove.Parameter:
 class BridgeNode(Node):
     """The bridge (see the module docstring). ``kwargs`` go to :class:`rclpy.node.Node`;
     :attr:`port` is the port the server listens on; call :meth:`close` to stop it.
+
+    Parameters
+    ----------
+    node_name : str
+        The node's name.
     """
 
     def __init__(self, node_name: str = BRIDGE_NODE, **kwargs: Any) -> None:

@@ -110,6 +110,17 @@ def arm_parts(q: float, q_d: float | None, delta_p: float,
               geometry: Geometry = Geometry()) -> list[Part]:
     """The drawing at angle q with the reference q_d (None: no ghost) and the input ΔP:
     pulley, link, the two muscles with their cables, and the ghost link at q_d.
+
+    Parameters
+    ----------
+    q : float
+        The arm's angle [rad].
+    q_d : float or None
+        The reference angle [rad] of the ghost link; None = no ghost.
+    delta_p : float
+        ΔP [kPa]: the muscles are drawn at their pressures P0b − ΔP and P0t + ΔP (eq. 8-9).
+    geometry : Geometry
+        The sizes and initial pressures to draw with (Table 2's by default).
     """
     g = geometry
     p_b, p_t = muscle_pressures(delta_p, g)

@@ -16,6 +16,19 @@ class Playhead:
     bag's range ``start`` … ``end``.
 
     ``speed`` must be finite and > 0 (ValueError otherwise; the playhead keeps the old one).
+
+    Parameters
+    ----------
+    start : int
+        The bag's first time [ns].
+    end : int
+        The bag's last time [ns] (not before ``start``).
+    speed : float
+        Bag seconds per wall second.
+    playing : bool
+        Whether it plays from the start (else it is held at ``start``).
+    wall : int
+        The wall time [ns] of the start, when the playhead is at ``start``.
     """
 
     def __init__(self, start: int, end: int, speed: float = 1.0, playing: bool = False,

@@ -79,6 +79,23 @@ class BagServer:
     :attr:`sent` counts the messages handed to the server for its subscribed clients, per
     topic; :attr:`left_out` names
     the topics that cannot be served (no definition in the bag), with why.
+
+    Parameters
+    ----------
+    reader : BagReader
+        The open bag to serve.
+    host : str
+        The address to bind.
+    port : int
+        The TCP port; 0 = any free one.
+    speed : float
+        The initial playback speed, bag seconds per wall second.
+    max_rate : float
+        The most messages a second [Hz of wall time] per topic; 0 = every message.
+    topics : list of str, optional
+        The topics to serve; None = all.
+    paused : bool
+        Start paused, waiting for Foxglove's play.
     """
 
     def __init__(self, reader: BagReader, *, host: str = "127.0.0.1", port: int = 8765,

@@ -247,7 +247,13 @@ PRESETS = {
 
 
 def preset(name: str) -> Model:
-    """The nominal model by name: ``paper`` (Table 3) or ``physical`` (Tables 1-2, I = 1.667)."""
+    """The nominal model by name: ``paper`` (Table 3) or ``physical`` (Tables 1-2, I = 1.667).
+
+    Parameters
+    ----------
+    name : str
+        ``paper`` or ``physical``.
+    """
     try:
         return PRESETS[name]
     except KeyError:

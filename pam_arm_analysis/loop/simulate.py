@@ -90,6 +90,17 @@ def simulate(scenario: Scenario, steps: int | None = None,
 
     ``progress(k, steps)`` is called every 1000 steps; ``on_step(k, controller, plant)``
     before each step, e.g. to swap the law mid-run as a parameter change would.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The plant, reference and controller parameters of the run.
+    steps : int, optional
+        Steps of dt to run; None = the plant's ``duration``.
+    progress : callable, optional
+        ``progress(k, steps)``, every 1000 steps.
+    on_step : callable, optional
+        ``on_step(k, controller, plant)``, before each step.
     """
     cfg = scenario
     n = cfg.plant.steps if steps is None else steps
@@ -216,6 +227,28 @@ def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
     ``every_metric`` also keeps the runs' traces (7 arrays of steps × R floats: mind the
     memory) and returns each run's full :func:`~pam_arm_analysis.loop.metrics.compute` in
     ``metrics``, spectra and step responses included.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The parameters every run shares; ``plant.uncertainty`` bounds the drawn factors.
+    runs : int
+        R, the number of runs (ignored when ``factors`` is given).
+    seed : int
+        Seed of the drawn factors.
+    factors : numpy.ndarray, optional
+        Shape (8, R): each run's scale of the eight δ_i of eq. 15; None = drawn within
+        ±``plant.uncertainty`` from ``seed``.
+    settle : float
+        Start [s] of the window the errors are scored on.
+    p0 : float
+        P0 [kPa], the initial muscle pressure ``over_p0`` counts |ΔP| against (Table 2: 400).
+    steps : int, optional
+        Steps of dt to run; None = the plant's ``duration``.
+    progress : callable, optional
+        ``progress(k, steps)``, every 1000 steps.
+    every_metric : bool
+        Keep the traces and compute every metric of each run (see above).
     """
     cfg = scenario
     n = cfg.plant.steps if steps is None else steps

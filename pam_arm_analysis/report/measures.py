@@ -123,7 +123,17 @@ def scored(run: Run) -> Run:
 
 
 def measure(name: str, run: Run, source: str = "") -> RunMeasures:
-    """The :class:`RunMeasures` of ``run`` (see the module docstring for each choice)."""
+    """The :class:`RunMeasures` of ``run`` (see the module docstring for each choice).
+
+    Parameters
+    ----------
+    name : str
+        The run's name in the report (its row and figure labels).
+    run : Run
+        The run, from a bag (:func:`~pam_arm_analysis.loop.runs.read_run`) or offline.
+    source : str
+        Where the run came from (e.g. the bag's path), said with it; "" = nothing to say.
+    """
     if len(run.t) < 2:
         raise ValueError(f"{name}: {len(run.t)} controlled step(s): too short to measure")
     run = scored(run)
