@@ -82,11 +82,11 @@ def sta_conditions(law: StaGains, phi: float = 0.5, gamma_min: float = 0.9,
         The gains λ (``gain``), W (``integral_gain``) and ρ (``exponent``) of eq. 29, e.g. a
         ``SuperTwisting``.
     phi : float
-        Φ, the bound of the perturbation's rate, |Δḟ| ≤ Φ (the paper's 0.5).
+        Φ [rad/s³], the bound of the perturbation's rate, |dΔf/dt| ≤ Φ (the paper's 0.5).
     gamma_min : float
-        Γm, the least gain γ of the input in eq. 31 (the paper's 0.9).
+        Γm, the lower bound of the input's gain γ in eq. 31 (the paper's 0.9).
     gamma_max : float
-        ΓM, the largest gain γ of the input in eq. 31 (the paper's 1.1).
+        ΓM, the upper bound of the input's gain γ in eq. 31 (the paper's 1.1).
     warn : bool
         Issue the :class:`UserWarning` when a condition fails.
     """
