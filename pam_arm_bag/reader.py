@@ -117,7 +117,7 @@ def _bag_files(path: Path, metadata_yaml: bool = True) -> tuple[list[Path], dict
             meta = (yaml.safe_load(yaml_path.read_text(encoding="utf-8")) or {}).get(
                 "rosbag2_bagfile_information")
         except (yaml.YAMLError, AttributeError, UnicodeDecodeError) as exc:
-            raise CorruptBagError(f"{yaml_path}: not rosbag2 metadata ({one_line(exc)})")
+            raise CorruptBagError(f"{yaml_path}: not rosbag2 metadata ({one_line(exc)})") from exc
         if not isinstance(meta, dict):
             raise CorruptBagError(f"{yaml_path}: no rosbag2_bagfile_information in it")
         storage = meta.get("storage_identifier")
@@ -145,6 +145,15 @@ class BagReader:
     ``allow_truncated=True`` a cut-off file is read up to its last complete chunk; with
     ``metadata_yaml=False`` a folder's ``metadata.yaml`` is not read (reindex rewrites it).
     Usable as a context manager; :meth:`messages` is a generator.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The bag folder or a ``.mcap`` file.
+    allow_truncated : bool
+        Read a cut-off file up to its last complete chunk instead of refusing it.
+    metadata_yaml : bool
+        Read a folder's ``metadata.yaml`` (False: only the MCAP files).
     """
 
     def __init__(self, path: str | os.PathLike, *, allow_truncated: bool = False,
