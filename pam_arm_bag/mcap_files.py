@@ -131,7 +131,8 @@ def complete_records(path: Path, damaged: list | None = None
     is appended to it (a :class:`Damaged`) and passed over instead.
     """
     with open(path, "rb") as f:
-        records = StreamReader(_Whole(f), emit_chunks=True).records
+        # _Whole is file-like (read(n)), which is all the stream reader uses.
+        records = StreamReader(_Whole(f), emit_chunks=True).records  # type: ignore[arg-type]
         while True:
             offset = f.tell()
             try:
@@ -194,7 +195,8 @@ def read_mcap(path: Path, allow_truncated: bool = False) -> McapFile:
                 raise CorruptBagError(f"{path}: unreadable summary section "
                                       f"({one_line(exc)})") from None
     stats = summary.statistics if summary is not None else None
-    if stats is not None and (summary.channels or not stats.channel_count):
+    if summary is not None and stats is not None and (summary.channels
+                                                      or not stats.channel_count):
         counts = {cid: n for cid, n in stats.channel_message_counts.items() if n}
         return McapFile(path, size, header.library, True, bool(summary.chunk_indexes),
                         summary.schemas, summary.channels, counts, stats.message_start_time,
