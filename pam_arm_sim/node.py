@@ -1,8 +1,7 @@
 """The plant node ``pam_arm_sim``: owns sim time, steps the arm, publishes its state.
 
 Publishes ``/clock``, ``joint_states`` (joint ``elbow``: the measured q, q̇ and τ) and
-``plant_state`` (the truth, labelled by ``PLANT_STATE_FIELDS``) for every step t_k and
-subscribes ``delta_p``. Two modes (parameter ``mode``):
+``plant_state`` (the truth) for every step t_k and subscribes ``delta_p``. Two modes:
 
 * ``realtime``: a thread of its own wakes at each step's wall-clock deadline on the dt grid
   (a late wake-up catches up, so it never drifts); the latest ΔP is held; no ΔP for
@@ -81,8 +80,7 @@ class PlantNode(Node):
         self.safe = False  #: in the safe state (no ΔP for ``command_timeout``)
         self._last_command_k = 0  # step at which the last good ΔP arrived
         self._latest = 0.0  # realtime: the ΔP held until the next one arrives
-        # The loop's messages go out and come in serialized (pam_arm_common.wire): same bytes,
-        # a fraction of the cost at 1 kHz.
+        # The loop's messages go out and come in serialized: same bytes, a fraction of the cost.
         self._state_wire, self._clock_wire = wire.joint_state(JOINT), wire.clock()
         self._command_wire = wire.float64()
         self._truth_wire = wire.float64_array(PLANT_STATE_FIELDS)
@@ -94,9 +92,8 @@ class PlantNode(Node):
         self._command_sub = self.create_subscription(command, DELTA_P, self._on_delta_p, LOOP_QOS,
                                                      raw=True)
         # Lockstep: the ΔP are taken from this one, with their senders; the executor's above
-        # only wakes the plant up. Made after it: a message from another process was then
-        # always there at the wake-up (made before, 1.7 % of the wake-ups came first and the
-        # step waited for the watch timer).
+        # only wakes the plant up. Made after it, a message from another process is there at
+        # the wake-up (made before, 1.7 % of the wake-ups came first and waited for the watch).
         self._senders = (SenderSubscription(self, command, DELTA_P, LOOP_QOS) if self._lockstep
                          else None)
         #: Lockstep: whose ΔP make a step, and the counts of those refused.
@@ -332,17 +329,13 @@ class PlantNode(Node):
             self._publish_state()
 
     def _delta_p_senders(self) -> dict[bytes, tuple[str, bool]]:
-        """The ``delta_p`` publishers the graph shows: gid → (node, whether it takes the
-        states), as :func:`pam_arm_sim.sender_gate.graph_senders` tells them apart.
-        """
+        """The ``delta_p`` publishers the graph shows: gid → (node, takes the states?)."""
         return graph_senders(self.get_subscriptions_info_by_topic(self._state_pub.topic_name),
                              self._state_pub.get_subscription_count(),
                              self.get_publishers_info_by_topic(self._command_sub.topic_name))
 
     def _not_controllers(self) -> list[str]:
-        """Lockstep: nodes publishing ``delta_p`` but taking no states, named even before they
-        send; their ΔP are refused one by one by :meth:`_take_commands`.
-        """
+        """Lockstep: nodes on ``delta_p`` taking no states (their ΔP are refused)."""
         senders = self._delta_p_senders()
         return sorted({node for node, controller in senders.values() if not controller})
 

@@ -88,9 +88,6 @@ def simulate(scenario: Scenario, steps: int | None = None,
              on_step: Callable[[int, SlidingModeController, Plant], None] | None = None) -> Run:
     """Run the closed loop of ``scenario`` for ``steps`` steps (default: its duration).
 
-    ``progress(k, steps)`` is called every 1000 steps; ``on_step(k, controller, plant)``
-    before each step, e.g. to swap the law mid-run as a parameter change would.
-
     Parameters
     ----------
     scenario : Scenario
@@ -100,7 +97,8 @@ def simulate(scenario: Scenario, steps: int | None = None,
     progress : callable, optional
         ``progress(k, steps)``, every 1000 steps.
     on_step : callable, optional
-        ``on_step(k, controller, plant)``, before each step.
+        ``on_step(k, controller, plant)``, before each step: e.g. to swap the law mid-run as
+        a parameter change would.
     """
     cfg = scenario
     n = cfg.plant.steps if steps is None else steps
@@ -160,6 +158,13 @@ def simulate(scenario: Scenario, steps: int | None = None,
             progress(k, n)
     if progress is not None:
         progress(n, n)
+    arrays = _traces(out, plant, sensing, lagging)
+    return Run(**arrays, law=np.asarray(law, dtype=np.int8), integral=np.asarray(integral),
+               parameters=cfg.parameters())
+
+
+def _traces(out: dict, plant: Plant, sensing: bool, lagging: bool) -> dict:
+    """The arrays of :func:`simulate`'s lists, with the traces the loop left out."""
     arrays = {name: np.asarray(values) for name, values in out.items()}
     if not sensing:
         arrays["q_measured"], arrays["qdot_measured"] = arrays["q"], arrays["qdot"]
@@ -169,8 +174,7 @@ def simulate(scenario: Scenario, steps: int | None = None,
     # loop, since nothing in the loop needs it.
     arrays["tau"] = BatchModel(plant.model, np.ones((8, 1))).torque(arrays["q"], arrays["qdot"],
                                                                     arrays["acting"])
-    return Run(**arrays, law=np.asarray(law, dtype=np.int8), integral=np.asarray(integral),
-               parameters=cfg.parameters())
+    return arrays
 
 
 @dataclass
@@ -224,10 +228,6 @@ def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
     (:class:`~pam_arm_sim.plant.BatchPlant`: refusal, delay, saturation, lag); the controller
     sees the measured state, the errors are scored on the true one.
 
-    ``every_metric`` also keeps the runs' traces (7 arrays of steps × R floats: mind the
-    memory) and returns each run's full :func:`~pam_arm_analysis.loop.metrics.compute` in
-    ``metrics``, spectra and step responses included.
-
     Parameters
     ----------
     scenario : Scenario
@@ -248,7 +248,8 @@ def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
     progress : callable, optional
         ``progress(k, steps)``, every 1000 steps.
     every_metric : bool
-        Keep the traces and compute every metric of each run (see above).
+        Also keep the runs' traces (7 arrays of steps × R floats: mind the memory) and return
+        each run's full :func:`~pam_arm_analysis.loop.metrics.compute` in ``metrics``.
     """
     cfg = scenario
     n = cfg.plant.steps if steps is None else steps
@@ -260,14 +261,7 @@ def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
                                  BatchModel(preset(cfg.controller.model), np.ones((8, 1))))
     reference = make_reference(cfg.reference)
     dt, dt_ns = plant.dt, plant.dt_ns
-    sq_err = np.zeros(runs)
-    max_err = np.zeros(runs)
-    tv = np.zeros(runs)
-    peak = np.zeros(runs)
-    over = np.zeros(runs)
-    peak_z = np.zeros(runs)
-    previous = None
-    settled = 0
+    sums = _Sums(runs, p0)
     traces = _Traces(n, runs) if every_metric else None
     for k in range(n):
         t = seconds(k * dt_ns)
@@ -275,18 +269,7 @@ def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
         q, qdot, acting = plant.q, plant.qdot, plant.acting  # the truth at t_k
         e, _, s, _, _, dp = controller.update(plant.q_m, plant.qdot_m, r, rd, rdd,
                                               dt if k else 0.0)
-        if t >= settle:
-            abs_e = np.abs(plant.q - r)
-            sq_err += abs_e * abs_e
-            np.maximum(max_err, abs_e, out=max_err)
-            settled += 1
-        abs_dp = np.abs(dp)
-        np.maximum(peak, abs_dp, out=peak)
-        over += abs_dp > p0
-        np.maximum(peak_z, np.abs(controller.law.integral), out=peak_z)
-        if previous is not None:
-            tv += np.abs(dp - previous)
-        previous = dp
+        sums.add(plant.q - r if t >= settle else None, dp, controller.law.integral)
         plant.step(dp)
         if traces is not None:
             traces.record(k, t, q, qdot, r, e, s, dp, plant.applied, acting)
@@ -294,19 +277,45 @@ def simulate_batch(scenario: Scenario, runs: int = 1000, seed: int = 0,
             progress(k, n)
     if progress is not None:
         progress(n, n)
-    duration = n * dt
     found = () if traces is None else traces.metrics(cfg.plant.model, factors, settle, p0)
-    return BatchResult(
-        factors=np.asarray(factors, dtype=float),
-        settle=settle,
-        rms_error=np.sqrt(sq_err / max(settled, 1)),
-        max_error=max_err,
-        total_variation=tv / duration,
-        peak_delta_p=peak,
-        over_p0=over * dt,
-        peak_integral=peak_z,
-        metrics=found,
-    )
+    return sums.result(np.asarray(factors, dtype=float), settle, n * dt, dt, found)
+
+
+class _Sums:
+    """The batch's metrics summed step by step, each an array of R runs."""
+
+    def __init__(self, runs: int, p0: float) -> None:
+        self.p0 = p0
+        self.sq_err, self.max_err = np.zeros(runs), np.zeros(runs)
+        self.tv, self.peak, self.over = np.zeros(runs), np.zeros(runs), np.zeros(runs)
+        self.peak_z = np.zeros(runs)
+        self.previous = None
+        self.settled = 0
+
+    def add(self, error, dp, integral) -> None:
+        """One step: its error q − q_d (None before the settled window), ΔP and z."""
+        if error is not None:
+            abs_e = np.abs(error)
+            self.sq_err += abs_e * abs_e
+            np.maximum(self.max_err, abs_e, out=self.max_err)
+            self.settled += 1
+        abs_dp = np.abs(dp)
+        np.maximum(self.peak, abs_dp, out=self.peak)
+        self.over += abs_dp > self.p0
+        np.maximum(self.peak_z, np.abs(integral), out=self.peak_z)
+        if self.previous is not None:
+            self.tv += np.abs(dp - self.previous)
+        self.previous = dp
+
+    def result(self, factors, settle: float, duration: float, dt: float,
+               found: tuple) -> BatchResult:
+        """The :class:`BatchResult` of the sums over a run of ``duration`` [s]."""
+        return BatchResult(
+            factors=factors, settle=settle,
+            rms_error=np.sqrt(self.sq_err / max(self.settled, 1)), max_error=self.max_err,
+            total_variation=self.tv / duration, peak_delta_p=self.peak,
+            over_p0=self.over * dt, peak_integral=self.peak_z, metrics=found,
+        )
 
 
 class _Traces:

@@ -17,8 +17,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from pam_arm_analysis.formatting import DEG
-from pam_arm_analysis.loop.metrics import P0, power_spectrum
+from pam_arm_analysis.loop.metrics import P0
 from pam_arm_analysis.loop.simulate import Run
+from pam_arm_analysis.loop.spectra import power_spectrum
 from pam_arm_analysis.report.measures import RunMeasures, scored
 
 __all__ = ["draw", "figures", "envelope", "FIGURES"]
