@@ -9,9 +9,10 @@ Publishes ``/clock``, ``joint_states`` (joint ``elbow``: the measured q, q̇ and
 * ``lockstep``: publish the state for t_k, advance when the ΔP answering it arrives. While it
   waits longer than ``command_timeout`` (wall time) it says for which peer and publishes the
   pending state again, so a restarted controller or reference picks the run up where it
-  stopped. Each ΔP is a step, so only the controller's count: a ΔP is taken with the gid of
-  its publisher, and one from a node that takes no states is refused
-  (:mod:`pam_arm_sim.sender_gate`).
+  stopped.
+
+In both, only the controller's ΔP drive the arm: each is taken with the gid of its publisher,
+and one from a node that takes no states is named and refused (:mod:`pam_arm_sim.sender_gate`).
 
 Both start once a controller (a ``delta_p`` publisher and a ``joint_states`` subscriber), a
 reference (a ``reference`` publisher) and the nodes named in ``wait_for`` (e.g. a recorder)
@@ -91,12 +92,11 @@ class PlantNode(Node):
         command = topic_class(DELTA_P)
         self._command_sub = self.create_subscription(command, DELTA_P, self._on_delta_p, LOOP_QOS,
                                                      raw=True)
-        # Lockstep: the ΔP are taken from this one, with their senders; the executor's above
-        # only wakes the plant up. Made after it, a message from another process is there at
+        # The ΔP are taken from this one, with their senders; the executor's above only wakes
+        # the plant up. Made after it, a message from another process is there at
         # the wake-up (made before, 1.7 % of the wake-ups came first and waited for the watch).
-        self._senders = (SenderSubscription(self, command, DELTA_P, LOOP_QOS) if self._lockstep
-                         else None)
-        #: Lockstep: whose ΔP make a step, and the counts of those refused.
+        self._senders = SenderSubscription(self, command, DELTA_P, LOOP_QOS)
+        #: Whose ΔP drive the arm, and the counts of those refused.
         self.gate = SenderGate(self._state_pub.topic_name)
         self._waiting_since = time.monotonic()
         self._watch = wall_timer(self, min(cfg.command_timeout, 0.05), self._on_watch)
@@ -196,15 +196,12 @@ class PlantNode(Node):
         return self.finished.done()
 
     def _on_delta_p(self, data: bytes) -> None:
-        if self._senders is None:
-            self._on_command(data)
-            return
         self._take_commands(wakeup=True)
 
     def _take_commands(self, wakeup: bool = False) -> None:
-        """Lockstep: every ΔP waiting, decided by its sender (:class:`SenderGate`): the
-        controller's make a step, any other node's are refused and counted, those whose sender
-        the graph does not show yet wait. ``wakeup``: the executor's subscription woke us.
+        """Every ΔP waiting, decided by its sender (:class:`SenderGate`): the controller's are
+        taken, any other node's are refused and counted, those whose sender the graph does not
+        show yet wait. ``wakeup``: the executor's subscription woke us.
         """
         arrivals = iter(self._senders.take, None)
         for decision in self.gate.decide(time.monotonic(), arrivals, self._delta_p_senders,
@@ -217,12 +214,12 @@ class PlantNode(Node):
     def _refuse_sender(self, refused: Decision) -> None:
         self.plant.rejected += 1
         self.get_logger().warn(
-            f"lockstep: delta_p from {refused.sender} refused ({refused.reason}); each delta_p "
-            f"is a step, only the controller's count; {refused.refused_so_far} refused from it "
+            f"{self.params.config.mode}: delta_p from {refused.sender} refused ({refused.reason});"
+            f" only the controller's drive the arm; {refused.refused_so_far} refused from it "
             "so far", throttle_duration_sec=1.0)
         if refused.never_shown:
             self.get_logger().error(
-                "lockstep: a delta_p was refused whose publisher the graph has not shown "
+                "a delta_p was refused whose publisher the graph has not shown "
                 f"for {self.gate.hold:g} s; if it was the controller's, the run now waits for "
                 "an answer that will not come: restart the controller",
                 throttle_duration_sec=5.0)
@@ -298,8 +295,7 @@ class PlantNode(Node):
             self._pacing.join()
         if self._lower is not None:
             self._lower()
-        if self._senders is not None:
-            self._senders.destroy()
+        self._senders.destroy()
         super().destroy_node()
 
     def _on_tick(self) -> None:
@@ -335,16 +331,16 @@ class PlantNode(Node):
                              self.get_publishers_info_by_topic(self._command_sub.topic_name))
 
     def _not_controllers(self) -> list[str]:
-        """Lockstep: nodes on ``delta_p`` taking no states (their ΔP are refused)."""
+        """Nodes on ``delta_p`` taking no states (their ΔP are refused)."""
         senders = self._delta_p_senders()
         return sorted({node for node, controller in senders.values() if not controller})
 
     def _on_progress(self) -> None:
-        if self._lockstep and not self.finished.done():
+        if not self.finished.done():
             others = self._not_controllers()
             if others:
                 self.get_logger().warn(
-                    f"lockstep: {', '.join(others)} publish(es) on "
+                    f"{', '.join(others)} publish(es) on "
                     f"{self._command_sub.topic_name} but take(s) no states: not the controller, "
                     "so its messages are refused",
                     throttle_duration_sec=10.0)

@@ -1,6 +1,7 @@
-"""The lockstep plant's gate on ``delta_p``: whose ΔP make a step. No ROS here.
+"""The plant's gate on ``delta_p``: whose ΔP drive the arm. No ROS here.
 
-In lockstep each ΔP is a step, so only the controller's may count. The plant takes every ΔP
+Only the controller's ΔP may count: in lockstep each is a step, in realtime the newest is held
+over the next steps, so a stranger's would drive the arm. The plant takes every ΔP
 with the gid of its publisher (:mod:`pam_arm_common.ros.sender`) and hands it to a
 :class:`SenderGate`, which answers for each one:
 
@@ -70,7 +71,7 @@ class _Waiting:
 
 @dataclass
 class SenderGate:
-    """The ΔP of a lockstep plant, decided by their senders (see the module docstring).
+    """The ΔP of a plant, decided by their senders (see the module docstring).
 
     ``states`` is the resolved name of the states' topic (said in refusals), ``hold`` and
     ``refresh`` are in seconds of wall time.
