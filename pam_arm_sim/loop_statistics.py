@@ -90,8 +90,8 @@ class LoopStatistics:
             r.worse(ERROR, "safe state: no delta_p for command_timeout")
         elif not status.started:
             r.worse(WARN, "waiting for " + (", ".join(waiting_for()) or "the graph to match"))
-        elif status.lockstep and steps == 0:
-            r.worse(WARN, f"lockstep: waiting for the delta_p answering t = {status.t:g} s")
+        elif (status.lockstep or status.k == 0) and steps == 0:  # realtime: before its clock
+            r.worse(WARN, f"{status.mode}: waiting for the delta_p answering t = {status.t:g} s")
         elif steps == 0:
             r.worse(ERROR, "realtime: no step made in the last period")
         elif skipped:

@@ -73,8 +73,7 @@ class PlantNode(Node):
         self._steps = cfg.steps  # of the run; 0 = run on
         self.finished = Future()  #: done after ``duration`` of sim time, or on a diverged state
         self.exit_code = 0  #: 1 once the state has left the physical range
-        self.started = False
-        self._ready_checks = 0
+        self.started, self._ready_checks = False, 0
         self.stats = LoopStatistics()  #: gaps, saturated steps, and the loop's reports
         self.stats.begin(time.monotonic())
         self.pacer = Pacer(self.plant.dt_ns)  #: realtime: the deadlines, late and skipped steps
@@ -172,15 +171,18 @@ class PlantNode(Node):
         cfg = self.params.config
         self.get_logger().info("controller and reference found: running"
                                + (f" for {cfg.duration:g} s of sim time" if cfg.duration else ""))
-        self._waiting_since = time.monotonic()  # lockstep: the wait for the first answer
-        self.pacer.start(time.monotonic_ns())  # realtime: step 0 is now
-        self._publish_state()
-        if not self._lockstep:
-            # Not an executor timer: it wakes a period after its last call, so it drifts and
-            # then bursts to catch up; a thread sleeping to each deadline publishes on time.
-            self._pacing = threading.Thread(target=self._pace, name="pam_arm_sim realtime",
-                                            daemon=True)
-            self._pacing.start()
+        self._waiting_since = time.monotonic()  # the wait for the first answer
+        self._publish_state()  # realtime too: its clock starts at the answer (_start_pacing)
+
+    def _start_pacing(self) -> None:
+        """Realtime: step 0 is at the controller's first ΔP (not before: no safe state at start)."""
+        self.pacer.start(time.monotonic_ns())
+        self.get_logger().info("realtime: the controller's delta_p is flowing: the clock starts")
+        # Not an executor timer: it wakes a period after its last call, so it drifts and then
+        # bursts to catch up; a thread sleeping to each deadline publishes on time.
+        self._pacing = threading.Thread(target=self._pace, name="pam_arm_sim realtime",
+                                        daemon=True)
+        self._pacing.start()
 
     def _status(self) -> LoopStatus:
         return LoopStatus(self.params.config.mode, self.plant.k, self.plant.t, self.pacer.late,
@@ -243,6 +245,8 @@ class PlantNode(Node):
                 f"holding {plant.last_good:g} kPa; {plant.rejected} refused so far",
                 throttle_duration_sec=1.0)
         if not self._lockstep:
+            if good and self.started and self._pacing is None:
+                self._start_pacing()
             return
         if self.started and not self.finished.done():
             # The answer for the pending state, even when refused: the step goes on with the
@@ -353,8 +357,7 @@ class PlantNode(Node):
     def _on_watch(self) -> None:
         if self.finished.done():
             return
-        if self._senders is not None:
-            self._take_commands()  # a wake-up that came before its ΔP, a sender now shown
+        self._take_commands()  # a wake-up that came before its ΔP, a sender now shown
         if not self.started:
             # Start once the peers are there and every subscriber the graph shows (a recorder
             # too) is matched, and that has held for a few checks: who joins at the same
@@ -369,16 +372,17 @@ class PlantNode(Node):
                 self._start()
                 self.stats.running(time.monotonic())
             return
-        if not self._lockstep:
-            return
+        if not self._lockstep and self._pacing is not None:
+            return  # realtime and running: the pacer and the command timeout see to it
         waited = time.monotonic() - self._waiting_since
         if waited < max(self.params.config.command_timeout, _STALL):
             return
         missing = self._peers()
         self.get_logger().warn(
-            f"lockstep: waiting {waited:.1f} s for the delta_p answering t = {self.plant.t:g} s"
-            + (f"; missing {', '.join(missing)}" if missing else "; peers are there, sending "
-               "the state again"), throttle_duration_sec=2.0)
+            f"{self.params.config.mode}: waiting {waited:.1f} s for the delta_p answering t = "
+            f"{self.plant.t:g} s" + (f"; missing {', '.join(missing)}" if missing else
+                                     "; peers are there, sending the state again"),
+            throttle_duration_sec=2.0)
         # A peer that (re)joined missed the state it must answer: send it again. A live
         # controller answers each stamp once, so the repeat cannot give a second answer.
         self._publish_state()

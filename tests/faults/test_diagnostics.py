@@ -11,7 +11,7 @@ from rclpy.node import Node
 
 from pam_arm import graph
 from pam_arm_analysis.loop.simulate import Scenario
-from pam_arm_common.diagnostics import DIAGNOSTICS, ERROR, OK, WARN
+from pam_arm_common.diagnostics import DIAGNOSTICS, OK, WARN
 from pam_arm_reference.node import ReferenceNode
 from pam_arm_sim.node import PlantNode
 
@@ -64,9 +64,11 @@ def test_the_paper_sta_warns_that_eq30_fails(context):
         controller.destroy_node()
 
 
-def test_a_stalled_controller_turns_the_plant_yellow_then_red(context, executor, spin_until,
-                                                              params, scripted_controller):
-    # Lockstep: no answer → the loop waits (WARN). Realtime: no ΔP → the safe state (ERROR).
+def test_a_stalled_controller_turns_the_plant_yellow(context, executor, spin_until,
+                                                     params, scripted_controller):
+    # Lockstep: no answer → the loop waits (WARN). Realtime: its clock starts at the
+    # controller's first ΔP, so a controller that never answers holds it at t = 0 (WARN), not
+    # in the safe state; a ΔP that stops once flowing is the safe state (test_kills).
     plant = PlantNode(context=context, parameter_overrides=params(mode="lockstep"))
     for n in (plant, scripted_controller([1.0] * 100), ReferenceNode(context=context)):
         executor.add_node(n)
@@ -80,9 +82,11 @@ def test_a_stalled_controller_turns_the_plant_yellow_then_red(context, executor,
     realtime = PlantNode("realtime_plant", context=context,
                          parameter_overrides=params(mode="realtime"))
     executor.add_node(realtime)
-    assert spin_until(executor, lambda: realtime.safe, timeout=30)
-    report = realtime.report()
-    assert report.level == ERROR and "safe state" in report.message
+    assert spin_until(executor, lambda: realtime.started, timeout=30)
+    realtime.report()  # the period so far
+    assert spin_until(executor, lambda: realtime.report().level == WARN, timeout=10)
+    assert realtime.report().message == "realtime: waiting for the delta_p answering t = 0 s"
+    assert realtime.plant.k == 0 and not realtime.safe
 
 
 def test_pam_arm_status_prints_every_node_once(context, executor, spin_until, processes):
