@@ -45,6 +45,7 @@ from pam_arm_common.names import (
     DELTA_P,
     JOINT_STATES,
     REFERENCE,
+    TOPIC_TYPES,
 )
 from pam_arm_common.ros.clocks import SimClock, wall_timer
 from pam_arm_common.ros.diagnostics import Diagnostics
@@ -188,6 +189,8 @@ class BridgeNode(Node):
         # The server is a Rust object that refuses a call while another thread's is in it
         # ("Already mutably borrowed": stop() against a forwarded /clock): one call at a time.
         self._server_lock = threading.Lock()
+        if self.sim_time:  # the clock first: a message taken before any /clock would be at 0
+            self._advertise(CLOCK, TOPIC_TYPES[CLOCK])
         self._poll()
         Diagnostics(self, "server", self.report)
         self.get_logger().info(f"Foxglove WebSocket server on ws://{cfg.host}:{self.port} "

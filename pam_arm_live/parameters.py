@@ -75,6 +75,7 @@ class ParameterMirror:
         self._asked: dict[str, int] = {}  # node → when its parameters were last asked [ns]
         self._known: set[str] = set()  # nodes whose parameters came from their services
         self._listed: set[str] = set()  # nodes the graph has listed
+        self._gone: dict[str, int] = {}  # node → since when the graph has not listed it [ns]
         node.create_subscription(ParameterEvent, "/parameter_events", self._on_event, 100)
 
     # -- the graph ------------------------------------------------------------------------
@@ -86,14 +87,18 @@ class ParameterMirror:
         for fqn in present - set(self._clients):
             self._clients[fqn] = AsyncParameterClient(self._node, fqn)
         self._listed |= present
+        now = time.monotonic_ns()
         for fqn in list(self._clients):
             if fqn not in present:
-                # Gone from the graph; one heard of by its parameter events only may not be
-                # listed yet (discovery of node names can lag): kept.
-                if fqn in self._listed:
+                # Gone from the graph for RETRY_NS (a loaded graph's list can miss a node for a
+                # moment); one heard of by its parameter events only may not be listed yet
+                # (discovery of node names can lag): kept.
+                gone = self._gone.setdefault(fqn, now)
+                if fqn in self._listed and now - gone >= RETRY_NS:
                     self._forget(fqn)
-            elif fqn not in self._known and self._clients[fqn].services_are_ready():
-                now = time.monotonic_ns()
+                continue
+            self._gone.pop(fqn, None)
+            if fqn not in self._known and self._clients[fqn].services_are_ready():
                 if now - self._asked.get(fqn, now - RETRY_NS) >= RETRY_NS:
                     self._asked[fqn] = now
                     self._clients[fqn].list_parameters(
@@ -104,6 +109,7 @@ class ParameterMirror:
         self._asked.pop(fqn, None)
         self._known.discard(fqn)
         self._listed.discard(fqn)
+        self._gone.pop(fqn, None)
         with self._lock:
             self._values.pop(fqn, None)
 
@@ -205,22 +211,24 @@ class ParameterMirror:
             if result.successful:
                 taken.append(p.name)
                 continue
-            refused.append(p.name)
-            with self._lock:
-                declared = p.name in self._values.get(fqn, {})
-            reason = (result.reason if declared or "undeclared" not in result.reason
+            undeclared = "undeclared" in result.reason
+            if not undeclared:
+                refused.append(p.name)
+            reason = (result.reason if not undeclared
                       else "the node has no such parameter (only declared ones can be set)")
             self._status(f"{fqn}: {_shown(p)} refused: {reason}")
         with self._lock:
             old = self._values.get(fqn, {})
             back = [(f"{fqn}.{n}", *old[n]) for n in refused if n in old]
+            unknown = [n for n in refused if n not in old]
         if back:  # the client showed the value it asked for: show the one in force again
             self._publish(back)
-        if not taken:
+        wanted = taken + unknown  # a refused one not cached yet: asked, so the answer holds it
+        if not wanted:
             return then()
         # The values in force, as the node holds them (it may coerce, e.g. 2 to 2.0).
         self._clients[fqn].get_parameters(
-            taken, callback=lambda f: self._on_get(fqn, taken, f, then))
+            wanted, callback=lambda f: self._on_get(fqn, wanted, f, then))
 
 
 class _Countdown:
