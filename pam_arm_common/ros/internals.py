@@ -56,7 +56,8 @@ from rclpy.type_support import check_is_valid_msg_type
 
 from pam_arm_common.msgdefs import share_directories
 
-__all__ = ["RCLPY_VERSION", "RCLError", "UnservedSubscription", "SerializedTaker",
+__all__ = ["RCLPY_VERSION", "RCLError", "UnknownROSArgsError", "UnservedSubscription",
+           "SerializedTaker",
            "parameter_overrides", "destroy_parameter_client", "take_over_time_source",
            "set_ros_time", "intercept_change_state", "lifecycle_state", "lifecycle_transitions",
            "destroy_state_machine", "deliver_message_info"]
@@ -96,6 +97,8 @@ check_rclpy_version(installed_rclpy_version())
 #: What rcl's failures raise (e.g. ``rclpy.init`` given a ``--params-file`` that is not
 #: YAML): the C extension's own type, which rclpy exports nowhere else.
 RCLError = _rcl.RCLError
+#: What ``rclpy.init`` raises for arguments after ``--ros-args`` that are not ROS arguments.
+UnknownROSArgsError = _rcl.UnknownROSArgsError
 
 
 # -- subscriptions that no executor serves ---------------------------------------------

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from pam_arm_common.ros.internals import RCLError
+from pam_arm_common.ros.internals import RCLError, UnknownROSArgsError
 from pam_arm_common.ros.realtime import settle_garbage_collector
 
 __all__ = ["StartupError", "run"]
@@ -70,6 +70,10 @@ def run(build: Callable[[rclpy.Context], list[Node]], args: list[str] | None = N
     except RCLError as exc:  # e.g. a --params-file that is missing or not YAML
         text = str(exc).split(", at /")[0].removeprefix("failed to initialize rcl: ")
         print(f"error: {text}", file=sys.stderr)
+        return 2
+    except UnknownROSArgsError as exc:  # e.g. --help written after --ros-args
+        print(f"error: not ROS arguments after --ros-args: {exc} (they take -p NAME:=VALUE, "
+              "--params-file FILE, -r FROM:=TO; --help comes before --ros-args)", file=sys.stderr)
         return 2
     stop = Future()
 

@@ -133,6 +133,8 @@ OFFLINE = [
     ("pam-arm-record: depth 0", _script("pam-arm-record", "--ros-args", "-p", "depth:=0"),
      "depth"),
     ("pam-arm-replay: missing bag", _script("pam-arm-replay", "MISSING"), "MISSING"),
+    ("pam-arm-controller: not a ROS argument after --ros-args",
+     _script("pam-arm-controller", "--ros-args", "--bogus"), "--bogus"),
     ("pam-arm-replay: topic not in the bag",
      _script("pam-arm-replay", "{bag}", "--topics", "/nope"), "/nope"),
     ("pam-arm-replay: offset nan", _script("pam-arm-replay", "{bag}", "--start-offset", "nan"),
